@@ -1,0 +1,5 @@
+"""Shared fixtures. Tests run headless and single-threaded for repeatability."""
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
