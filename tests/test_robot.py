@@ -128,7 +128,7 @@ def test_patient_legs_cut_the_scan_plane_at_calf_height(built):
         assert bottom <= 0.0 + 1e-9 and bottom < platform.LIDAR_HEIGHT_M < top
 
 
-def test_unknown_instance_needs_finalize_free_plant():
+def test_models_load_into_a_bare_plant():
     plant = MultibodyPlant(0.01)
     add_robot(plant)
     add_patient(plant)
@@ -166,3 +166,10 @@ def test_actuation_config_rejects_bad_gains():
     with pytest.raises(ConfigError, match="base_translation_damping"):
         ActuationConfig(base_translation_damping=-1.0)
     assert math.isfinite(ActuationConfig().hip_stiffness)
+
+
+def test_arm_mount_matches_platform(built):
+    plant, _, robot, _, _, _, plant_context = built
+    mount = frame_pose(plant, plant_context, robot.arm_mount_frame)
+    np.testing.assert_allclose(mount.translation(), platform.ARM_MOUNT_XYZ, atol=1e-12)
+    np.testing.assert_allclose(mount.rotation().col(0), [math.cos(platform.ARM_MOUNT_YAW), 0, 0], atol=1e-12)
