@@ -1,0 +1,48 @@
+import pytest
+import torch
+
+from conav_drake.policy.checkpoint import CheckpointError, load_policy, load_weights_into, read_metadata, save_policy
+from conav_drake.policy.network import CoNavNetwork, NetworkConfig
+
+
+def test_round_trip(tmp_path):
+    torch.manual_seed(0)
+    network = CoNavNetwork(NetworkConfig(variant="v2"))
+    path = tmp_path / "p.safetensors"
+    save_policy(path, network, observation={"max_humans": 10}, training={"steps": 123})
+    loaded, metadata = load_policy(path)
+    assert loaded.config == network.config
+    assert metadata["observation"] == {"max_humans": 10} and metadata["training"]["steps"] == 123
+    for (name, a), (_, b) in zip(network.state_dict().items(), loaded.state_dict().items()):
+        torch.testing.assert_close(a, b, msg=name)
+
+
+def test_mismatched_architecture(tmp_path):
+    path = tmp_path / "v1.safetensors"
+    save_policy(path, CoNavNetwork(NetworkConfig(variant="v1")))
+    with pytest.raises(CheckpointError, match="architecture mismatch.*variant"):
+        load_policy(path, expected=NetworkConfig(variant="v2"))
+    with pytest.raises(CheckpointError, match="architecture mismatch.*edge_rnn_size"):
+        load_weights_into(CoNavNetwork(NetworkConfig(variant="v1", edge_rnn_size=64)), path)
+
+
+def test_corrupt_and_foreign_files(tmp_path):
+    good = tmp_path / "good.safetensors"
+    save_policy(good, CoNavNetwork(NetworkConfig(variant="dsrnn")))
+    data = good.read_bytes()
+    truncated = tmp_path / "truncated.safetensors"
+    truncated.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="truncated.safetensors"):
+        load_policy(truncated)
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_bytes(b"\x00" * 64)
+    with pytest.raises(CheckpointError, match="not a readable safetensors file"):
+        read_metadata(garbage)
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        load_policy(tmp_path / "missing.safetensors")
+    from safetensors.torch import save_file
+
+    foreign = tmp_path / "foreign.safetensors"
+    save_file({"x": torch.zeros(2)}, str(foreign))
+    with pytest.raises(CheckpointError, match="not a conav-drake policy checkpoint"):
+        load_policy(foreign)

@@ -1,0 +1,104 @@
+import pytest
+import torch
+
+from conav_drake.config import ConfigError
+from conav_drake.policy.network import (
+    CoNavNetwork,
+    NetworkConfig,
+    count_parameters,
+    parameter_breakdown,
+    reset_hidden,
+)
+
+BATCH, HUMANS = 4, 6
+
+
+def make_obs(generator: torch.Generator, lidar_beams: int = 72, batch: int = BATCH, humans: int = HUMANS):
+    return {
+        "spatial_edges": torch.randn(batch, humans, 2, generator=generator),
+        "visible_mask": torch.rand(batch, humans, generator=generator) > 0.3,
+        "robot_node": torch.randn(batch, 9, generator=generator),
+        "robot_temporal_edge": torch.randn(batch, 4, generator=generator),
+        "patient_velocity": torch.randn(batch, 2, generator=generator),
+        "lidar": torch.rand(batch, lidar_beams, generator=generator) * 10,
+    }
+
+
+@pytest.fixture(params=["dsrnn", "v1", "v2"])
+def network(request):
+    torch.manual_seed(0)
+    return CoNavNetwork(NetworkConfig(variant=request.param))
+
+
+def test_shapes(network):
+    obs = make_obs(torch.Generator().manual_seed(1))
+    out = network(obs, network.initial_hidden(BATCH, HUMANS))
+    assert out.mean.shape == (BATCH, 2)
+    assert out.value.shape == (BATCH,)
+    extra = {"dsrnn": 0, "v1": 1, "v2": 2}[network.config.variant]
+    assert out.attention.shape == (BATCH, HUMANS + extra)
+    assert out.hidden["spatial"].shape == (BATCH, HUMANS, network.config.edge_rnn_size)
+    assert set(out.hidden) == set(network.initial_hidden(1, 1))
+
+
+def test_attention_weights_sum_to_one_and_ignore_masked(network):
+    obs = make_obs(torch.Generator().manual_seed(2))
+    obs["visible_mask"][0] = False  # nobody in view in episode 0
+    out = network(obs, network.initial_hidden(BATCH, HUMANS))
+    sums = out.attention.sum(dim=1)
+    if network.config.variant == "dsrnn":
+        assert sums[0] == 0  # nothing to attend to
+        torch.testing.assert_close(sums[1:], torch.ones(BATCH - 1))
+    else:
+        torch.testing.assert_close(sums, torch.ones(BATCH))
+    assert torch.all(out.attention[:, :HUMANS][~obs["visible_mask"]] == 0)
+    assert torch.all(torch.isfinite(out.mean))
+
+
+def test_unseen_human_does_not_change_output_now_or_later(network):
+    obs = make_obs(torch.Generator().manual_seed(3))
+    obs["visible_mask"][:, 2] = False
+    moved = {k: v.clone() for k, v in obs.items()}
+    moved["spatial_edges"][:, 2] += 5.0  # the unseen human walks elsewhere
+    h1 = network.initial_hidden(BATCH, HUMANS)
+    a, b = network(obs, h1), network(moved, h1)
+    torch.testing.assert_close(a.mean, b.mean)
+    torch.testing.assert_close(a.value, b.value)
+    # Next step: the human becomes visible at the same place in both; histories must match.
+    for o in (obs, moved):
+        o["visible_mask"][:, 2] = True
+        o["spatial_edges"][:, 2] = 1.0
+    torch.testing.assert_close(network(obs, a.hidden).mean, network(moved, b.hidden).mean)
+
+
+def test_variable_number_of_humans_padding_is_inert(network):
+    gen = torch.Generator().manual_seed(4)
+    obs = make_obs(gen, humans=3)
+    padded = {k: v.clone() for k, v in obs.items()}
+    padded["spatial_edges"] = torch.cat([obs["spatial_edges"], torch.randn(BATCH, 5, 2, generator=gen)], 1)
+    padded["visible_mask"] = torch.cat([obs["visible_mask"], torch.zeros(BATCH, 5, dtype=torch.bool)], 1)
+    a = network(obs, network.initial_hidden(BATCH, 3))
+    b = network(padded, network.initial_hidden(BATCH, 8))
+    torch.testing.assert_close(a.mean, b.mean)
+
+
+def test_parameter_counts_are_stable_and_near_the_paper():
+    counts = {v: count_parameters(CoNavNetwork(NetworkConfig(variant=v))) for v in ("dsrnn", "v1", "v2")}
+    assert counts == {"dsrnn": 471_685, "v1": 620_485, "v2": 773_765}
+    assert abs(counts["v1"] - 613_294) / 613_294 < 0.02  # paper, Sec. 4.2.1
+    assert abs(counts["v2"] - 766_617) / 766_617 < 0.02  # paper, Sec. 4.2.2
+    assert parameter_breakdown(CoNavNetwork(NetworkConfig(variant="v1")))["total"] == counts["v1"]
+
+
+def test_reset_hidden_zeroes_only_finished_episodes(network):
+    hidden = {k: torch.ones_like(v) for k, v in network.initial_hidden(BATCH, HUMANS).items()}
+    done = torch.tensor([True, False, True, False])
+    reset = reset_hidden(hidden, done)
+    for h in reset.values():
+        assert torch.all(h[done] == 0) and torch.all(h[~done] == 1)
+
+
+@pytest.mark.parametrize("field, value", [("variant", "v3"), ("edge_rnn_size", 0), ("lidar_beams", 1.5)])
+def test_bad_config(field, value):
+    with pytest.raises(ConfigError, match=field):
+        NetworkConfig(**{field: value})
