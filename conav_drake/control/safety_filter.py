@@ -1,0 +1,368 @@
+"""OSQP safety filter: the velocity closest to the policy's that keeps collision and contact constraints.
+
+Each tick it solves, over the base velocity u (world frame, m/s) and slacks s >= 0,
+
+    minimise   |u - u_policy|^2 + sum_i (w_col s_i + q s_i^2) + (w_con s_c + q s_c^2)
+    subject to n_i . u + s_i >= n_i . v_i - gamma_col h_i / dt                 (collision rows i)
+               m_k . (d + (u - v_p) dt) <= rho cos(pi/K_c) + s_c dt       (contact rows k = 1..K_c)
+               e_k . u <= v_cap cos(pi/K_s)                                 (speed rows, hard)
+
+Where the rows come from (discrete-time control barrier functions, h(t+dt) >= (1 - gamma) h(t),
+with the robot moving by u dt, each human by its estimated velocity v_i dt and the patient by
+its estimated gait velocity v_p dt over one tick; the heading is held over the tick, so the
+handle moves with the base's translation):
+
+- Collision with human i: h_i = |p_r - p_i| - (r_robot + r_i + margin), the edge distance.
+  |.| is convex, so |d + w| >= |d| + n.w with n = d/|d|; asking the linear lower bound to meet
+  the CBF condition gives the row n.(u - v_i) >= -gamma h_i / dt. It implies the exact condition
+  (conservative): its only error is that sideways motion is not credited.
+- Static obstacles: a point is a human with zero velocity and zero radius; a segment is replaced
+  by its closest point to the robot. The distance to a convex set is convex in p_r, so the same
+  linear lower bound holds and the row is again conservative.
+- Contact: h_c = r_c - |d|, d = handle - patient grip point, r_c = contact_distance_m -
+  contact_margin_m. The CBF condition is the disc |d + (u - v_p) dt| <= rho with
+  rho = gamma r_c + (1 - gamma)|d|; it is replaced by the regular K_c-gon inscribed in the disc,
+  with one vertex towards u_policy. Inscribed means conservative: along the edge normals the
+  polygon reaches only rho cos(pi/K_c) (7.6 % less for the default K_c = 8), at the vertices
+  (including the one towards u_policy) the full rho.
+- Speed: |u| <= v_cap is the inscribed regular K_s-gon with one vertex along u_policy, so a
+  command that is only too fast is scaled back to exactly v_cap; in other directions the cap is
+  between v_cap cos(pi/K_s) and v_cap (at most 7.6 % lower for K_s = 8). v_cap is max_speed_mps,
+  lowered by each entry of the speed table that applies (default: Joosse et al., slow, 0.4 m/s,
+  while a human is within 1.2 m edge distance).
+
+Only the speed rows are hard, so u = 0 with large enough slacks is always feasible: the QP always
+has a solution. The slack penalty is exact (linear): with weights above the rows' Lagrange
+multipliers (about 2|u - u_policy| per unit row, a few m/s) the soft optimum *is* the hard
+optimum whenever the hard problem is feasible; bench/control.py measures the error against an
+exact enumeration solver. Collisions weigh more than contact, so when both cannot hold, contact
+gives way first. Eight-sided polygons, the linear penalty and eps 1e-4 with polishing came out
+of measurements: 16 sides, quadratic slack weights of 1e6 or eps 1e-6 made ADMM take hundreds
+to thousands of iterations (docs/control.md).
+
+The problem is set up once with a fixed sparsity pattern (fixed numbers of human, obstacle,
+contact and speed rows; unused rows get l = -inf) and every tick is one in-place `update` of q,
+l and the matrix values, warm-started from the previous solution, with polishing.
+
+Outcomes: "pass" (u_policy already satisfies every hard row: returned unchanged, no solve),
+"optimal" (solved, hard rows satisfied within feasibility_tolerance), "relaxed" (solved, but the
+hard problem was infeasible: the least-penalised violation), "brake" (the solver did not report
+"solved", or the hard problem was infeasible and on_infeasible is "brake": u = 0). The filter
+never raises on the numbers it is given; invalid inputs (NaN, wrong shapes) are rejected by
+`CoNavState` and `check_velocity` with a ValueError naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+import numpy as np
+import osqp
+import scipy.sparse as sparse
+
+from conav_drake.config import ConfigError, check_positive, check_range
+from conav_drake.control.geometry import closest_points_on_segments, regular_polygon_normals
+from conav_drake.control.state import CoNavState, check_velocity
+from conav_drake.platform import CONTACT_DISTANCE_M
+
+# Large finite bound instead of inf: OSQP clips at its OSQP_INFTY (1e30) anyway.
+_INF = 1e30
+# u_policy violating the hard rows by no more than this is passed through without a solve (OSQP
+# would find no active row and print "Polishing not needed" on stdout).
+_PASS_TOLERANCE = 1e-9
+# Push-out direction when a centre sits exactly on the robot's (any unit vector is a valid row).
+_DEGENERATE_NORMAL = np.array([1.0, 0.0])
+
+
+@dataclasses.dataclass
+class SpeedLimit:
+    """Cap the speed at max_speed_mps while some human is within within_m (edge distance)."""
+
+    within_m: float
+    max_speed_mps: float
+
+    def __post_init__(self) -> None:
+        check_range("within_m", self.within_m, 0.0)
+        check_positive("max_speed_mps", self.max_speed_mps)
+
+
+@dataclasses.dataclass
+class OsqpSettings:
+    """The OSQP settings the filter passes to setup (names as in OSQP >= 1.0)."""
+
+    eps_abs: float = 1e-4  # polishing then makes the solution exact (bench/control.py measures it)
+    eps_rel: float = 1e-4
+    max_iter: int = 4000
+    polishing: bool = True
+    warm_starting: bool = True
+    polish_refine_iter: int = 5
+    rho: float = 0.1
+    alpha: float = 1.6
+    check_termination: int = 5
+    adaptive_rho: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive("eps_abs", self.eps_abs)
+        check_positive("eps_rel", self.eps_rel)
+        check_range("max_iter", self.max_iter, 1)
+        check_range("polish_refine_iter", self.polish_refine_iter, 0)
+        check_positive("rho", self.rho)
+        check_range("alpha", self.alpha, 0.01, 1.99)
+        check_range("check_termination", self.check_termination, 1)
+
+
+@dataclasses.dataclass
+class SafetyFilterConfig:
+    """Every number the filter uses; see the module docstring for where each one enters."""
+
+    dt_s: float = 0.25
+    collision_decay: float = 0.5  # gamma of the collision CBF, in (0, 1]; 1 = may close the gap in one tick
+    contact_decay: float = 0.5  # gamma of the contact CBF
+    human_margin_m: float = 0.05
+    obstacle_margin_m: float = 0.05
+    contact_distance_m: float = CONTACT_DISTANCE_M
+    contact_margin_m: float = 0.02  # keeps d_pr this far inside the contact distance (estimate noise)
+    max_speed_mps: float = 1.0  # Joosse et al.: at most 1 m/s near people
+    speed_limits: list[SpeedLimit] = dataclasses.field(default_factory=lambda: [SpeedLimit(1.2, 0.4)])
+    speed_polygon_sides: int = 8
+    contact_polygon_sides: int = 8
+    max_humans: int = 8  # the nearest ones by edge distance get a row each
+    max_obstacles: int = 8  # nearest obstacle points / segment closest points
+    # Linear (exact-penalty) slack weights, per m/s of violation: collisions outrank contact.
+    collision_slack_weight: float = 20.0
+    contact_slack_weight: float = 10.0
+    slack_quadratic_weight: float = 1.0
+    on_infeasible: Literal["relax", "brake"] = "relax"
+    feasibility_tolerance: float = 1e-4  # hard-row violation above this means "infeasible"
+    intervention_tolerance_mps: float = 1e-6
+    osqp: OsqpSettings = dataclasses.field(default_factory=OsqpSettings)
+
+    def __post_init__(self) -> None:
+        check_positive("dt_s", self.dt_s)
+        check_range("collision_decay", self.collision_decay, 1e-6, 1.0)
+        check_range("contact_decay", self.contact_decay, 1e-6, 1.0)
+        check_range("human_margin_m", self.human_margin_m, 0.0)
+        check_range("obstacle_margin_m", self.obstacle_margin_m, 0.0)
+        check_positive("contact_distance_m", self.contact_distance_m)
+        check_range("contact_margin_m", self.contact_margin_m, 0.0, self.contact_distance_m * 0.99)
+        check_positive("max_speed_mps", self.max_speed_mps)
+        check_range("speed_polygon_sides", self.speed_polygon_sides, 4)
+        check_range("contact_polygon_sides", self.contact_polygon_sides, 4)
+        check_range("max_humans", self.max_humans, 0)
+        check_range("max_obstacles", self.max_obstacles, 0)
+        check_positive("collision_slack_weight", self.collision_slack_weight)
+        check_positive("contact_slack_weight", self.contact_slack_weight)
+        check_positive("slack_quadratic_weight", self.slack_quadratic_weight)
+        check_positive("feasibility_tolerance", self.feasibility_tolerance)
+        check_range("intervention_tolerance_mps", self.intervention_tolerance_mps, 0.0)
+        for i, limit in enumerate(self.speed_limits):
+            if not isinstance(limit, SpeedLimit):
+                raise ConfigError(f"speed_limits[{i}]: must be a SpeedLimit, got {limit!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearConstraints:
+    """The filter's hard constraints at one tick, all in the form a u >= b (rows with b = -inf are unused).
+
+    Rows are ordered [collision (max_humans + max_obstacles), contact (K_c), speed (K_s)].
+    """
+
+    a: np.ndarray  # (m, 2)
+    b: np.ndarray  # (m,)
+    num_collision: int
+    num_contact: int
+    speed_cap_mps: float
+
+    def violation(self, u: np.ndarray) -> float:
+        """max(0, max_j b_j - a_j u): how far u is outside the hard constraints."""
+        return float(max(0.0, np.max(self.b - self.a @ u)))
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterResult:
+    u: np.ndarray  # the command to send (2,)
+    u_policy: np.ndarray
+    intervened: bool  # u differs from u_policy by more than intervention_tolerance_mps
+    deviation_mps: float  # |u - u_policy|
+    outcome: Literal["pass", "optimal", "relaxed", "brake"]
+    max_violation: float  # of u against the hard constraints (0 when satisfied)
+    speed_cap_mps: float
+    solver_status: str  # OSQP's status string, "not run" on the pass path
+    iterations: int
+    solve_time_s: float  # OSQP's own update + solve time (0 on the pass path)
+
+    @property
+    def fallback(self) -> bool:
+        """True when u is not the hard-feasible optimum: relaxed constraints or the brake."""
+        return self.outcome in ("relaxed", "brake")
+
+
+class SafetyFilter:
+    """Holds one OSQP problem, set up once; `filter(state, u_policy)` per tick (warm-started)."""
+
+    def __init__(self, config: SafetyFilterConfig | None = None) -> None:
+        self.config = config or SafetyFilterConfig()
+        c = self.config
+        self._num_collision = c.max_humans + c.max_obstacles
+        self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
+        self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
+        # Speed table sorted by distance, so the cap is the first entry whose distance applies.
+        self._speed_table = sorted(((s.within_m, s.max_speed_mps) for s in c.speed_limits))
+        self._num_rows = self._num_collision + c.contact_polygon_sides + c.speed_polygon_sides
+        self._setup()
+
+    # --- problem structure ---------------------------------------------------------------------
+    def _setup(self) -> None:
+        """Builds P, A (fixed sparsity) with placeholder values and calls OSQP setup once."""
+        c = self.config
+        nc, kc, m = self._num_collision, c.contact_polygon_sides, self._num_rows
+        ns = nc + 1  # one slack per collision row, one for the whole contact polygon
+        self._num_vars = 2 + ns
+        # Exact (L1) penalty on the slacks plus a small quadratic term: with the linear weight
+        # above the constraint multipliers, the soft optimum is the hard one whenever the hard
+        # problem is feasible, and P stays well conditioned for ADMM (a huge quadratic weight
+        # made OSQP need thousands of iterations).
+        P = sparse.diags(np.concatenate([[2.0, 2.0], np.full(ns, 2.0 * c.slack_quadratic_weight)]), format="csc")
+        # Rows: [constraints (m): collision, contact, speed] + [slack >= 0 (ns)]. Columns: u_x and
+        # u_y touch every constraint row; slack i touches collision row i and its bound row; the
+        # contact slack touches every contact row and its bound row. Speed rows have no slack.
+        rows = np.arange(m)
+        indices = [rows, rows]
+        indices += [np.array([i, m + i]) for i in range(nc)]
+        indices += [np.concatenate([nc + np.arange(kc), [m + nc]])]
+        indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])])
+        placeholder = np.ones(indptr[-1])
+        A = sparse.csc_matrix((placeholder, np.concatenate(indices), indptr), shape=(m + ns, self._num_vars))
+        self._q = np.concatenate([[0.0, 0.0], np.full(nc, c.collision_slack_weight), [c.contact_slack_weight]])
+        self._lower = np.concatenate([np.full(m, -_INF), np.zeros(ns)])
+        self._upper = np.full(m + ns, _INF)
+        self._solver = osqp.OSQP()
+        self._solver.setup(P, self._q, A, self._lower, self._upper, verbose=False,
+                           **dataclasses.asdict(c.osqp))
+        # The values of A in CSC order: [u_x column, u_y column, slack ones]. self._a is a (2, m)
+        # view of the first part and self._b of the constraint part of l, so writing constraint
+        # rows writes the in-place update directly.
+        self._Ax = placeholder.copy()
+        self._a = self._Ax[: 2 * m].reshape(2, m)
+        self._b = self._lower[:m]
+        self._contact_rows = slice(nc, nc + kc)
+        self._speed_rows = slice(nc + kc, m)
+
+    def _speed_cap(self, nearest_human_gap_m: float) -> float:
+        """v_cap: max_speed_mps, lowered by every speed-table entry the nearest human is within."""
+        cap = self.config.max_speed_mps
+        for within, limit in self._speed_table:
+            if nearest_human_gap_m <= within:
+                cap = min(cap, limit)
+        return cap
+
+    def _collision_rows(self, state: CoNavState, start: int, count: int, centres, velocities, clearances) -> float:
+        """Fills up to `count` collision rows from `start` for the nearest discs; returns the nearest gap."""
+        if count == 0 or len(centres) == 0:
+            return math.inf
+        offsets = state.robot_position - centres
+        distances = np.sqrt(np.einsum("ij,ij->i", offsets, offsets))
+        gaps = distances - state.robot_radius - clearances
+        nearest = np.argsort(gaps)[:count] if len(gaps) > count else slice(None)
+        near_distances = distances[nearest]
+        # A centre on the robot's own gives no direction: any unit normal is a valid row.
+        safe = near_distances > 1e-9
+        normals = np.where(safe[:, None], offsets[nearest] / np.where(safe, near_distances, 1.0)[:, None],
+                           _DEGENERATE_NORMAL)
+        rows = slice(start, start + len(near_distances))
+        self._a[:, rows] = normals.T
+        self._b[rows] = -self.config.collision_decay / self.config.dt_s * gaps[nearest]
+        if velocities is not None:
+            self._b[rows] += np.einsum("ij,ij->i", normals, velocities[nearest])
+        return float(np.min(gaps))
+
+    def constraints(self, state: CoNavState, u_policy: np.ndarray) -> LinearConstraints:
+        """The hard constraint rows a u >= b for this state (module docstring gives their form)."""
+        c = self.config
+        nc = self._num_collision
+        self._a[:, :nc] = 0.0
+        self._b[:nc] = -_INF
+        # Collision rows: the nearest humans, then the nearest obstacle points (velocity 0).
+        mask = state.human_mask
+        human_radii = state.human_radii[mask]
+        nearest_human = self._collision_rows(
+            state, 0, c.max_humans, state.human_positions[mask], state.human_velocities[mask],
+            human_radii + c.human_margin_m,
+        )
+        obstacles = state.obstacle_points
+        if len(state.obstacle_segments):
+            segment_points = closest_points_on_segments(state.robot_position, state.obstacle_segments)
+            obstacles = np.concatenate([obstacles, segment_points])
+        self._collision_rows(state, c.max_humans, c.max_obstacles, obstacles, None, c.obstacle_margin_m)
+
+        # Contact rows: the inscribed polygon of the CBF disc (in u) around v_p - d/dt.
+        if state.patient_position is not None:
+            d = state.handle_position() - state.patient_position
+            radius = c.contact_distance_m - c.contact_margin_m
+            rho = c.contact_decay * radius + (1.0 - c.contact_decay) * math.hypot(d[0], d[1])
+            # A vertex of the polygon points from the disc's centre towards u_policy, where the
+            # projection onto the disc lands when the contact row alone is active.
+            centre = state.patient_velocity - d / c.dt_s
+            m = regular_polygon_normals(
+                c.contact_polygon_sides, math.atan2(u_policy[1] - centre[1], u_policy[0] - centre[0])
+            )
+            self._a[:, self._contact_rows] = -m.T
+            self._b[self._contact_rows] = (m @ d - rho * self._contact_shrink) / c.dt_s - m @ state.patient_velocity
+        else:
+            self._b[self._contact_rows] = -_INF
+
+        # Speed rows; the gap the speed table uses has no safety margin in it.
+        cap = self._speed_cap(nearest_human + c.human_margin_m)
+        # A vertex along u_policy: a command that is only too fast is scaled back to exactly v_cap.
+        speed_normals = regular_polygon_normals(c.speed_polygon_sides, math.atan2(u_policy[1], u_policy[0]))
+        self._a[:, self._speed_rows] = -speed_normals.T
+        self._b[self._speed_rows] = -cap * self._speed_shrink
+        return LinearConstraints(self._a.T.copy(), self._b.copy(), nc, c.contact_polygon_sides, cap)
+
+    # --- one tick ------------------------------------------------------------------------------
+    def filter(self, state: CoNavState, u_policy) -> FilterResult:
+        """The safe velocity for this tick. Raises ValueError only for invalid u_policy."""
+        c = self.config
+        u_policy = check_velocity("u_policy", u_policy)
+        rows = self.constraints(state, u_policy)
+        if rows.violation(u_policy) <= _PASS_TOLERANCE:
+            return FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, rows.speed_cap_mps, "not run", 0, 0.0)
+
+        self._q[:2] = -2.0 * u_policy
+        # self._Ax and self._b hold this tick's rows (written by constraints()); unused rows are -1e30.
+        # Rows no u inside the speed disc can violate (b <= -cap |a|; the speed polygon lies in
+        # that disc) are dropped from OSQP's copy: exact, and fewer near-redundant rows let ADMM
+        # converge in fewer iterations.
+        soft = slice(0, self._num_collision + self.config.contact_polygon_sides)
+        norms = np.sqrt(np.einsum("ij,ij->j", self._a[:, soft], self._a[:, soft]))
+        self._b[soft] = np.where(self._b[soft] <= -rows.speed_cap_mps * norms, -_INF, self._b[soft])
+        solver = self._solver
+        solver.update(q=self._q, l=self._lower, u=self._upper, Ax=self._Ax)
+        result = solver.solve(raise_error=False)
+        info = result.info
+        solve_time = info.update_time + info.solve_time + info.polish_time
+        u = np.array(result.x[:2]) if result.x is not None else np.full(2, np.nan)
+        if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.all(np.isfinite(u)):
+            return self._brake(u_policy, rows, info.status, info.iter, solve_time)
+        violation = rows.violation(u)
+        if violation > c.feasibility_tolerance:
+            if c.on_infeasible == "brake":
+                return self._brake(u_policy, rows, info.status, info.iter, solve_time)
+            outcome = "relaxed"
+        else:
+            outcome = "optimal"
+        deviation = float(np.linalg.norm(u - u_policy))
+        return FilterResult(
+            u, u_policy, deviation > c.intervention_tolerance_mps, deviation, outcome, violation,
+            rows.speed_cap_mps, info.status, info.iter, solve_time,
+        )
+
+    def _brake(self, u_policy, rows: LinearConstraints, status: str, iterations: int, solve_time: float):
+        u = np.zeros(2)
+        deviation = float(np.linalg.norm(u_policy))
+        return FilterResult(
+            u, u_policy, deviation > self.config.intervention_tolerance_mps, deviation, "brake", rows.violation(u),
+            rows.speed_cap_mps, status, iterations, solve_time,
+        )

@@ -1,0 +1,199 @@
+"""Behaviour of the OSQP safety filter on hand-built scenes, against exact geometry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conav_drake.config import ConfigError, from_dict
+from conav_drake.control.exact_qp import solve_2d_qp
+from conav_drake.control.safety_filter import OsqpSettings, SafetyFilter, SafetyFilterConfig
+from conav_drake.control.sample_problems import closed_loop_problems, sample_state_and_command
+from conav_drake.control.state import CoNavState
+
+ROBOT_RADIUS = 0.62
+
+
+def scene(**overrides) -> CoNavState:
+    fields = dict(robot_position=[0.0, 0.0], robot_heading=0.0, robot_radius=ROBOT_RADIUS)
+    fields.update(overrides)
+    return CoNavState(**fields)
+
+
+def test_free_space_command_passes_unchanged():
+    result = SafetyFilter().filter(scene(), [0.3, -0.2])
+    assert result.outcome == "pass"
+    assert not result.intervened
+    np.testing.assert_array_equal(result.u, [0.3, -0.2])
+    assert result.deviation_mps == 0.0
+
+
+def test_too_fast_command_is_scaled_back_to_the_cap_along_its_direction():
+    result = SafetyFilter().filter(scene(), [3.0, 4.0])
+    assert result.outcome == "optimal" and result.intervened
+    np.testing.assert_allclose(result.u, [0.6, 0.8], atol=1e-6)
+
+
+def test_joosse_table_lowers_the_cap_near_a_human_only():
+    far = scene(human_positions=[[0.0, 5.0]], human_velocities=[[0.0, 0.0]], human_radii=[0.3])
+    near = scene(human_positions=[[0.0, 2.0]], human_velocities=[[0.0, 0.0]], human_radii=[0.3])
+    f = SafetyFilter()
+    assert f.filter(far, [-1.0, 0.0]).speed_cap_mps == 1.0
+    result = f.filter(near, [-1.0, 0.0])  # gap 2 - 0.62 - 0.3 = 1.08 m < 1.2 m
+    assert result.speed_cap_mps == 0.4
+    np.testing.assert_allclose(result.u, [-0.4, 0.0], atol=1e-6)
+
+
+def test_head_on_human_keeps_the_exact_barrier_condition():
+    config = SafetyFilterConfig(speed_limits=[])
+    human = np.array([1.5, 0.1])
+    velocity = np.array([-1.0, 0.0])
+    state = scene(human_positions=[human], human_velocities=[velocity], human_radii=[0.3])
+    result = SafetyFilter(config).filter(state, [1.0, 0.0])
+    assert result.outcome == "optimal" and result.intervened
+    clearance = ROBOT_RADIUS + 0.3 + config.human_margin_m
+    gap_now = np.linalg.norm(human) - clearance
+    gap_next = np.linalg.norm(result.u * config.dt_s - (human + velocity * config.dt_s)) - clearance
+    assert gap_next >= (1 - config.collision_decay) * gap_now - 1e-6
+
+
+def test_wall_segment_stops_the_approach_at_the_barrier_rate():
+    config = SafetyFilterConfig()
+    wall = [[[1.0, -5.0], [1.0, 5.0]]]  # 1 m ahead, gap 1 - 0.62 - 0.05 = 0.33 m
+    result = SafetyFilter(config).filter(scene(obstacle_segments=wall), [1.0, 0.0])
+    gap = 1.0 - ROBOT_RADIUS - config.obstacle_margin_m
+    np.testing.assert_allclose(result.u[0], config.collision_decay * gap / config.dt_s, atol=1e-6)
+
+
+def test_contact_constraint_holds_back_a_robot_that_would_leave_the_patient():
+    config = SafetyFilterConfig(speed_limits=[])
+    state = scene(patient_position=[-0.64 - 0.10, 0.0], patient_velocity=[0.2, 0.0])
+    handle = state.handle_position()
+    result = SafetyFilter(config).filter(state, [1.0, 0.0])
+    assert result.intervened and result.outcome == "optimal"
+    d_next = handle + result.u * config.dt_s - (state.patient_position + state.patient_velocity * config.dt_s)
+    radius = config.contact_distance_m - config.contact_margin_m
+    rho = config.contact_decay * radius + (1 - config.contact_decay) * 0.10
+    # Rows hold to 1e-4 in velocity units, i.e. 1e-4 dt in distance.
+    assert np.linalg.norm(d_next) <= rho + 1e-4 * config.dt_s
+    assert result.max_violation <= 1e-4
+    assert result.u[0] < 1.0
+
+
+def test_infeasible_scene_returns_the_flagged_relaxation_or_the_brake_and_never_raises():
+    # A human overlapping the robot and walking into it faster than the 0.4 m/s cap allows to flee.
+    state = scene(human_positions=[[0.8, 0.0]], human_velocities=[[-1.2, 0.0]], human_radii=[0.3])
+    relaxed = SafetyFilter().filter(state, [0.5, 0.0])
+    assert relaxed.outcome == "relaxed" and relaxed.fallback
+    assert relaxed.max_violation > 1e-4
+    assert np.linalg.norm(relaxed.u) <= relaxed.speed_cap_mps + 1e-6
+    assert relaxed.u[0] < 0  # it still backs away as fast as the cap allows
+    braked = SafetyFilter(SafetyFilterConfig(on_infeasible="brake")).filter(state, [0.5, 0.0])
+    assert braked.outcome == "brake" and braked.fallback and braked.intervened
+    np.testing.assert_array_equal(braked.u, [0.0, 0.0])
+
+
+def test_solver_failure_falls_back_to_the_brake():
+    config = SafetyFilterConfig(osqp=OsqpSettings(max_iter=1, polishing=False))
+    state = scene(human_positions=[[1.5, 0.1]], human_velocities=[[-1.0, 0.0]], human_radii=[0.3])
+    result = SafetyFilter(config).filter(state, [1.0, 0.0])
+    assert result.outcome == "brake"
+    assert result.solver_status != "solved"
+    np.testing.assert_array_equal(result.u, [0.0, 0.0])
+
+
+def test_masked_humans_are_ignored():
+    human = dict(human_positions=[[1.0, 0.0]], human_velocities=[[-1.0, 0.0]], human_radii=[0.3])
+    masked = SafetyFilter().filter(scene(**human, human_mask=np.array([False])), [0.3, 0.0])
+    assert masked.outcome == "pass"
+    unmasked = SafetyFilter().filter(scene(**human), [0.3, 0.0])
+    assert unmasked.intervened
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("robot_position", [np.nan, 0.0]),
+        ("robot_heading", math.inf),
+        ("human_positions", [[np.nan, 1.0]]),
+        ("patient_position", [0.0, np.nan]),
+        ("patient_velocity", [np.inf, 0.0]),
+        ("obstacle_segments", [[[0.0, 0.0], [np.nan, 1.0]]]),
+    ],
+)
+def test_non_finite_inputs_are_rejected_naming_the_field(field, value):
+    fields = dict(human_positions=[[2.0, 0.0]], human_velocities=[[0.0, 0.0]], human_radii=[0.3])
+    fields[field] = value
+    with pytest.raises(ValueError, match=field):
+        scene(**fields)
+
+
+def test_nan_policy_command_is_rejected_naming_the_field():
+    with pytest.raises(ValueError, match="u_policy"):
+        SafetyFilter().filter(scene(), [np.nan, 0.0])
+
+
+def test_shape_mismatch_is_rejected_naming_the_field():
+    with pytest.raises(ValueError, match="human_velocities"):
+        scene(human_positions=[[1.0, 0.0]], human_velocities=np.zeros((2, 2)), human_radii=[0.3])
+
+
+def test_config_errors_name_the_field():
+    with pytest.raises(ConfigError, match="collision_decay"):
+        SafetyFilterConfig(collision_decay=1.5)
+    with pytest.raises(ConfigError, match="on_infeasible"):
+        from_dict(SafetyFilterConfig, {"on_infeasible": "explode"})
+    config = from_dict(SafetyFilterConfig, {"speed_limits": [{"within_m": 2.0, "max_speed_mps": 0.5}]})
+    assert config.speed_limits[0].max_speed_mps == 0.5
+
+
+def test_matches_the_exact_solver_on_closed_loop_problems(capfd):
+    f = SafetyFilter()
+    checked = []
+
+    def controller(state, u_policy):
+        result = f.filter(state, u_policy)
+        rows = f.constraints(state, result.u_policy)
+        exact = solve_2d_qp(result.u_policy, rows.a, rows.b)
+        if exact.feasible:
+            checked.append((np.linalg.norm(result.u - exact.u), result.max_violation, result.outcome))
+        return result.u
+
+    for _ in closed_loop_problems(np.random.default_rng(3), 300, controller):
+        pass
+    errors = np.array([c[0] for c in checked])
+    violations = np.array([c[1] for c in checked])
+    assert len(checked) > 100
+    assert {"optimal", "pass"} <= {c[2] for c in checked}
+    assert errors.max() <= 1e-4
+    assert violations.max() <= 1e-4
+    assert capfd.readouterr().out == ""  # OSQP prints nothing
+
+
+def test_exact_solver_agrees_with_a_brute_force_grid():
+    rng = np.random.default_rng(0)
+    grid = np.stack(np.meshgrid(np.linspace(-2, 2, 801), np.linspace(-2, 2, 801)), -1).reshape(-1, 2)
+    for _ in range(20):
+        a = rng.normal(size=(5, 2))
+        b = rng.uniform(-1.5, 0.2, size=5)
+        u_ref = rng.uniform(-1.5, 1.5, size=2)
+        exact = solve_2d_qp(u_ref, a, b)
+        inside = grid[np.all(grid @ a.T >= b, axis=1)]
+        if len(inside) == 0:
+            continue
+        best = inside[np.argmin(np.sum((inside - u_ref) ** 2, axis=1))]
+        assert exact.feasible
+        assert np.sum((exact.u - u_ref) ** 2) <= np.sum((best - u_ref) ** 2) + 1e-12
+        assert np.linalg.norm(exact.u - best) < 0.02  # the grid's resolution is 0.005
+
+
+def test_random_scenes_never_raise():
+    f = SafetyFilter()
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        state, u_policy = sample_state_and_command(rng)
+        result = f.filter(state, u_policy)
+        assert np.all(np.isfinite(result.u))
+        assert np.linalg.norm(result.u) <= 1.0 + 1e-6
