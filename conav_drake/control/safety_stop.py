@@ -1,0 +1,85 @@
+"""Safety stop (the paper's Fig. 8): stop the base when the robot-patient distance exceeds 0.25 m.
+
+A two-state machine per episode, batched over B episodes with numpy:
+
+    MOVING  --(d_pr > stop_distance_m, or no patient estimate)-->  STOPPED
+    STOPPED --(d_pr <= resume_distance_m for resume_ticks ticks in a row)-->  MOVING
+
+While STOPPED the base command is zero. resume_distance_m < stop_distance_m is the hysteresis:
+an estimate that jitters around 0.25 m does not make the base start and stop every tick. The
+paper gives the stop threshold only (Sec. 5.3: stop "when the distance between the robot and
+the patient exceeds a certain threshold, such as 0.25 m"); the resume rule and its numbers are
+ours, and configurable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from conav_drake.config import ConfigError, check_positive, check_range
+from conav_drake.platform import CONTACT_DISTANCE_M
+
+
+@dataclasses.dataclass
+class SafetyStopConfig:
+    stop_distance_m: float = CONTACT_DISTANCE_M
+    resume_distance_m: float = 0.20
+    resume_ticks: int = 2  # ticks in contact before moving again
+    stop_when_patient_unknown: bool = True  # a NaN / inf distance (no estimate) stops the base
+
+    def __post_init__(self) -> None:
+        check_positive("stop_distance_m", self.stop_distance_m)
+        check_positive("resume_distance_m", self.resume_distance_m)
+        if self.resume_distance_m > self.stop_distance_m:
+            raise ConfigError(
+                f"resume_distance_m: must be <= stop_distance_m ({self.stop_distance_m}), got {self.resume_distance_m}"
+            )
+        check_range("resume_ticks", self.resume_ticks, 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class StopDecision:
+    commands: np.ndarray  # (B, 2): the input commands, zero where stopped
+    stopped: np.ndarray  # (B,) bool, after this tick
+    just_stopped: np.ndarray  # (B,) bool: MOVING -> STOPPED on this tick
+    just_resumed: np.ndarray  # (B,) bool: STOPPED -> MOVING on this tick
+
+
+class SafetyStop:
+    """The Fig. 8 stop logic for B episodes at once; starts MOVING."""
+
+    def __init__(self, config: SafetyStopConfig | None = None, batch_size: int = 1) -> None:
+        self.config = config or SafetyStopConfig()
+        check_range("batch_size", batch_size, 1)
+        self.stopped = np.zeros(batch_size, dtype=bool)
+        self._in_contact_ticks = np.zeros(batch_size, dtype=np.int64)
+
+    def reset(self, episodes: np.ndarray | None = None) -> None:
+        """Back to MOVING for the episodes in the bool mask (all when None), e.g. on env reset."""
+        which = slice(None) if episodes is None else np.asarray(episodes, dtype=bool)
+        self.stopped[which] = False
+        self._in_contact_ticks[which] = 0
+
+    def step(self, contact_distances, commands) -> StopDecision:
+        """Advances one tick with d_pr (B,) (NaN/inf = no estimate) and the commands (B, 2) to gate."""
+        c = self.config
+        distances = np.asarray(contact_distances, dtype=np.float64).reshape(-1)
+        commands = np.asarray(commands, dtype=np.float64)
+        batch = len(self.stopped)
+        if distances.shape != (batch,):
+            raise ValueError(f"contact_distances: must have shape ({batch},), got {distances.shape}")
+        if commands.shape != (batch, 2):
+            raise ValueError(f"commands: must have shape ({batch}, 2), got {commands.shape}")
+        if np.any(np.isnan(commands)):
+            raise ValueError("commands: must not contain NaN")
+        unknown = ~np.isfinite(distances)
+        lost = np.where(unknown, c.stop_when_patient_unknown, distances > c.stop_distance_m)
+        close = np.isfinite(distances) & (distances <= c.resume_distance_m)
+        self._in_contact_ticks = np.where(close, self._in_contact_ticks + 1, 0)
+        was_stopped = self.stopped.copy()
+        resume = was_stopped & (self._in_contact_ticks >= c.resume_ticks)
+        self.stopped = np.where(was_stopped, ~resume, lost)
+        gated = np.where(self.stopped[:, None], 0.0, commands)
+        return StopDecision(gated, self.stopped.copy(), self.stopped & ~was_stopped, was_stopped & ~self.stopped)
