@@ -88,6 +88,15 @@ class SpeedLimit:
         check_positive("max_speed_mps", self.max_speed_mps)
 
 
+def speed_cap(max_speed_mps: float, limits: list[SpeedLimit], nearest_human_gap_m: float) -> float:
+    """v_cap: max_speed_mps, lowered by every speed-table entry the nearest human is within."""
+    cap = max_speed_mps
+    for limit in limits:
+        if nearest_human_gap_m <= limit.within_m:
+            cap = min(cap, limit.max_speed_mps)
+    return cap
+
+
 @dataclasses.dataclass
 class OsqpSettings:
     """The OSQP settings the filter passes to setup (names as in OSQP >= 1.0)."""
@@ -208,8 +217,6 @@ class SafetyFilter:
         self._num_collision = c.max_humans + c.max_obstacles
         self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
         self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
-        # Speed table sorted by distance, so the cap is the first entry whose distance applies.
-        self._speed_table = sorted(((s.within_m, s.max_speed_mps) for s in c.speed_limits))
         self._num_rows = self._num_collision + c.contact_polygon_sides + c.speed_polygon_sides
         self._setup()
 
@@ -249,14 +256,6 @@ class SafetyFilter:
         self._b = self._lower[:m]
         self._contact_rows = slice(nc, nc + kc)
         self._speed_rows = slice(nc + kc, m)
-
-    def _speed_cap(self, nearest_human_gap_m: float) -> float:
-        """v_cap: max_speed_mps, lowered by every speed-table entry the nearest human is within."""
-        cap = self.config.max_speed_mps
-        for within, limit in self._speed_table:
-            if nearest_human_gap_m <= within:
-                cap = min(cap, limit)
-        return cap
 
     def _collision_rows(self, state: CoNavState, start: int, count: int, centres, velocities, clearances) -> float:
         """Fills up to `count` collision rows from `start` for the nearest discs; returns the nearest gap."""
@@ -314,7 +313,7 @@ class SafetyFilter:
             self._b[self._contact_rows] = -_INF
 
         # Speed rows; the gap the speed table uses has no safety margin in it.
-        cap = self._speed_cap(nearest_human + c.human_margin_m)
+        cap = speed_cap(c.max_speed_mps, c.speed_limits, nearest_human + c.human_margin_m)
         # A vertex along u_policy: a command that is only too fast is scaled back to exactly v_cap.
         speed_normals = regular_polygon_normals(c.speed_polygon_sides, math.atan2(u_policy[1], u_policy[0]))
         self._a[:, self._speed_rows] = -speed_normals.T

@@ -95,6 +95,14 @@ class CoNavState:
         hx, hy = self.handle_in_base
         return self.robot_position + np.array([c * hx - s * hy, s * hx + c * hy])
 
+    def nearest_human_gap(self) -> float:
+        """Smallest edge distance from the robot's disc to a valid human's (inf without humans)."""
+        if not np.any(self.human_mask):
+            return math.inf
+        positions = self.human_positions[self.human_mask]
+        gaps = np.linalg.norm(positions - self.robot_position, axis=1) - self.robot_radius - self.human_radii[self.human_mask]
+        return float(np.min(gaps))
+
     def contact_distance(self) -> float:
         """The paper's d_pr: handle to patient grip point (inf when there is no patient estimate)."""
         if self.patient_position is None:

@@ -1,0 +1,76 @@
+"""CasADi/IPOPT MPC baseline: goal reaching, constraints, warm start, quiet console."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conav_drake.config import ConfigError
+from conav_drake.control.mpc import MpcConfig, MpcController
+from conav_drake.control.state import CoNavState
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return MpcController(MpcConfig(horizon=12))
+
+
+def scene(**overrides):
+    fields = dict(robot_position=[0.0, 0.0], robot_heading=0.0, robot_radius=0.62,
+                  patient_position=[-0.64, 0.0], patient_velocity=[0.0, 0.0])
+    fields.update(overrides)
+    return CoNavState(**fields)
+
+
+def test_free_space_heads_for_the_goal_at_the_cap(controller, capfd):
+    controller.reset()
+    result = controller.solve(scene(), [6.0, 0.0])
+    assert result.success
+    assert result.u[0] > 0.5 and abs(result.u[1]) < 0.05
+    assert np.linalg.norm(result.u) <= 1.0 + 1e-9
+    assert capfd.readouterr().out == ""  # IPOPT prints nothing
+
+
+def test_plan_respects_the_speed_cap_and_the_joosse_table(controller):
+    controller.reset()
+    near = scene(human_positions=[[0.0, 2.0]], human_velocities=[[0.0, 0.0]], human_radii=[0.3])
+    result = controller.solve(near, [6.0, 0.0])
+    assert result.speed_cap_mps == 0.4
+    assert np.all(np.linalg.norm(result.plan, axis=1) <= 0.4 + 1e-4)
+    assert np.linalg.norm(result.u) <= 0.4 + 1e-9
+
+
+def test_plan_goes_around_a_standing_human(controller):
+    controller.reset()
+    human = np.array([2.5, 0.05])
+    state = scene(human_positions=[human], human_velocities=[[0.0, 0.0]], human_radii=[0.3])
+    result = controller.solve(state, [6.0, 0.0])
+    assert result.success
+    clearance = 0.62 + 0.3 + controller.config.human_margin_m
+    distances = np.linalg.norm(result.predicted_positions - human, axis=1)
+    assert distances.min() >= clearance - 1e-3
+
+
+def test_a_lagging_patient_slows_the_robot(controller):
+    controller.reset()
+    free = controller.solve(scene(patient_position=None), [6.0, 0.0], last_u=[0.0, 0.0])
+    controller.reset()
+    behind = controller.solve(scene(patient_position=[-0.64 - 0.2, 0.0]), [6.0, 0.0], last_u=[0.0, 0.0])
+    assert behind.u[0] < free.u[0] - 0.1
+
+
+def test_warm_start_from_the_shifted_plan_needs_fewer_iterations(controller):
+    controller.reset()
+    state = scene(human_positions=[[2.5, 0.3]], human_velocities=[[-0.5, 0.0]], human_radii=[0.3])
+    cold = controller.solve(state, [6.0, 0.0])
+    moved = scene(robot_position=cold.u * 0.25, human_positions=[[2.5 - 0.125, 0.3]],
+                  human_velocities=[[-0.5, 0.0]], human_radii=[0.3], patient_position=[-0.64 + cold.u[0] * 0.25, 0.0])
+    warm = controller.solve(moved, [6.0, 0.0])
+    assert warm.success and warm.iterations < cold.iterations
+
+
+def test_bad_inputs_name_the_field(controller):
+    with pytest.raises(ValueError, match="goal"):
+        controller.solve(scene(), [np.nan, 0.0])
+    with pytest.raises(ConfigError, match="horizon"):
+        MpcConfig(horizon=1)
