@@ -101,8 +101,10 @@ def speed_cap(max_speed_mps: float, limits: list[SpeedLimit], nearest_human_gap_
 class OsqpSettings:
     """The OSQP settings the filter passes to setup (names as in OSQP >= 1.0)."""
 
-    eps_abs: float = 1e-4  # polishing then makes the solution exact (bench/control.py measures it)
-    eps_rel: float = 1e-4
+    # Loose: polishing then makes the solution exact (bench/control.py measures it); when polishing
+    # fails the filter continues to SafetyFilterConfig.refine_eps.
+    eps_abs: float = 3e-3
+    eps_rel: float = 3e-3
     max_iter: int = 4000
     polishing: bool = True
     warm_starting: bool = True
@@ -111,6 +113,7 @@ class OsqpSettings:
     alpha: float = 1.6
     check_termination: int = 5
     adaptive_rho: bool = True
+    scaling: int = 0  # Ruiz equilibration off: the rows are unit normals already; measured faster
 
     def __post_init__(self) -> None:
         check_positive("eps_abs", self.eps_abs)
@@ -120,6 +123,7 @@ class OsqpSettings:
         check_positive("rho", self.rho)
         check_range("alpha", self.alpha, 0.01, 1.99)
         check_range("check_termination", self.check_termination, 1)
+        check_range("scaling", self.scaling, 0)
 
 
 @dataclasses.dataclass
@@ -145,6 +149,7 @@ class SafetyFilterConfig:
     slack_quadratic_weight: float = 1.0
     on_infeasible: Literal["relax", "brake"] = "relax"
     feasibility_tolerance: float = 1e-4  # hard-row violation above this means "infeasible"
+    refine_eps: float | None = 1e-5  # second-pass OSQP tolerance when polishing fails (None: no second pass)
     intervention_tolerance_mps: float = 1e-6
     osqp: OsqpSettings = dataclasses.field(default_factory=OsqpSettings)
 
@@ -165,6 +170,8 @@ class SafetyFilterConfig:
         check_positive("contact_slack_weight", self.contact_slack_weight)
         check_positive("slack_quadratic_weight", self.slack_quadratic_weight)
         check_positive("feasibility_tolerance", self.feasibility_tolerance)
+        if self.refine_eps is not None:
+            check_positive("refine_eps", self.refine_eps)
         check_range("intervention_tolerance_mps", self.intervention_tolerance_mps, 0.0)
         for i, limit in enumerate(self.speed_limits):
             if not isinstance(limit, SpeedLimit):
@@ -264,7 +271,9 @@ class SafetyFilter:
         offsets = state.robot_position - centres
         distances = np.sqrt(np.einsum("ij,ij->i", offsets, offsets))
         gaps = distances - state.robot_radius - clearances
-        nearest = np.argsort(gaps)[:count] if len(gaps) > count else slice(None)
+        # The nearest `count`, kept in input order so a row keeps its human from tick to tick
+        # (OSQP warm-starts each row's dual from the previous tick).
+        nearest = np.sort(np.argpartition(gaps, count - 1)[:count]) if len(gaps) > count else slice(None)
         near_distances = distances[nearest]
         # A centre on the robot's own gives no direction: any unit normal is a valid row.
         safe = near_distances > 1e-9
@@ -342,20 +351,33 @@ class SafetyFilter:
         result = solver.solve(raise_error=False)
         info = result.info
         solve_time = info.update_time + info.solve_time + info.polish_time
+        iterations = info.iter
+        solved = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        if c.refine_eps is not None and solved and (
+            info.status_polish != 1 or rows.violation(result.x[:2]) > c.feasibility_tolerance
+        ):
+            # Polishing missed the active set, or the answer looks infeasible (which a loose
+            # tolerance can fake): continue the iterations to the tighter tolerance.
+            solver.update_settings(eps_abs=c.refine_eps, eps_rel=c.refine_eps)
+            result = solver.solve(raise_error=False)
+            solver.update_settings(eps_abs=c.osqp.eps_abs, eps_rel=c.osqp.eps_rel)
+            info = result.info
+            solve_time += info.solve_time + info.polish_time
+            iterations += info.iter
         u = np.array(result.x[:2]) if result.x is not None else np.full(2, np.nan)
         if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.all(np.isfinite(u)):
-            return self._brake(u_policy, rows, info.status, info.iter, solve_time)
+            return self._brake(u_policy, rows, info.status, iterations, solve_time)
         violation = rows.violation(u)
         if violation > c.feasibility_tolerance:
             if c.on_infeasible == "brake":
-                return self._brake(u_policy, rows, info.status, info.iter, solve_time)
+                return self._brake(u_policy, rows, info.status, iterations, solve_time)
             outcome = "relaxed"
         else:
             outcome = "optimal"
         deviation = float(np.linalg.norm(u - u_policy))
         return FilterResult(
             u, u_policy, deviation > c.intervention_tolerance_mps, deviation, outcome, violation,
-            rows.speed_cap_mps, info.status, info.iter, solve_time,
+            rows.speed_cap_mps, info.status, iterations, solve_time,
         )
 
     def _brake(self, u_policy, rows: LinearConstraints, status: str, iterations: int, solve_time: float):

@@ -73,13 +73,13 @@ def sample_state_and_command(rng: np.random.Generator) -> tuple[CoNavState, np.n
 
 
 def closed_loop_problems(rng: np.random.Generator, ticks: int, controller, episode_ticks: int = 80):
-    """Yields `ticks` (state, u_policy) pairs from episodes run in closed loop with `controller`.
+    """Yields `ticks` (state, u_policy, goal) triples from episodes run in closed loop with `controller`.
 
     Each episode: a corridor 4-5 m wide along the start-goal line (8 m), 5, 10 or 17 humans
     walking at 0.5-1.2 m/s and bouncing off a box around the corridor, a coupled patient whose grip
     point follows the handle (gain 2 /s, gait noise 0.1 m/s, estimate noise 0.03 m), and a
     straight-to-goal policy at 1 m/s with 0.2 m/s noise. The robot moves by controller(state,
-    u_policy) each tick (dt 0.25 s), so consecutive problems are as related as in a real run,
+    u_policy, goal) each tick (dt 0.25 s), so consecutive problems are as related as in a real run,
     which is what OSQP's warm start sees.
     """
     dt = 0.25
@@ -130,11 +130,11 @@ def closed_loop_problems(rng: np.random.Generator, ticks: int, controller, episo
             )
             to_goal = goal - robot
             u_policy = to_goal / max(np.linalg.norm(to_goal), 1e-9) + rng.normal(0.0, 0.2, size=2)
-            yield state, u_policy
+            yield state, u_policy, goal
             produced += 1
             if produced >= ticks:
                 return
-            u_applied = np.asarray(controller(state, u_policy), dtype=float)
+            u_applied = np.asarray(controller(state, u_policy, goal), dtype=float)
             robot = robot + u_applied * dt
             patient = patient + patient_velocity * dt
             humans = humans + velocities * dt

@@ -153,7 +153,7 @@ def test_matches_the_exact_solver_on_closed_loop_problems(capfd):
     f = SafetyFilter()
     checked = []
 
-    def controller(state, u_policy):
+    def controller(state, u_policy, goal):
         result = f.filter(state, u_policy)
         rows = f.constraints(state, result.u_policy)
         exact = solve_2d_qp(result.u_policy, rows.a, rows.b)
