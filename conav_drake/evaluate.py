@@ -1,0 +1,109 @@
+"""Episodes -> metrics tables: run a policy for K episodes, summarise as the paper's Tables 1-2.
+
+Episodes are counted in the order they start (episode ids), never in the order they finish, so a
+batch does not over-represent short episodes (collisions) when it stops at K. Rates come with
+Wilson 95% intervals, navigation time (over successes, as the paper) with a Student-t interval.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from conav_drake.world.reward import OUTCOME_NAMES, RUNNING
+
+RATE_KEYS = ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
+EPISODE_KEYS = ("nav_time_s", "path_length_m", "min_human_distance_m", "intimate_share", "mean_jerk_mps3")
+
+
+def run_episodes(world, policy, episodes: int, progress: bool = False) -> dict[str, np.ndarray]:
+    """Runs `episodes` episodes (ids 0..K-1 after a reset of `world`); per-episode arrays."""
+    from tqdm import tqdm
+
+    records = {key: np.full(episodes, np.nan) for key in EPISODE_KEYS}
+    outcome = np.full(episodes, RUNNING)
+    obs = world.reset()
+    bar = tqdm(total=episodes, desc="episodes", disable=not progress, leave=False)
+    while np.any(outcome == RUNNING):
+        obs, _reward, terminated, truncated, info = world.step(policy(obs))
+        ended = terminated | truncated
+        policy.reset(ended)
+        ids = info["episode_id"]
+        counted = ended & (ids < episodes)
+        if counted.any():
+            rows, target = np.flatnonzero(counted), ids[counted]
+            outcome[target] = info["outcome"][rows]
+            for key in EPISODE_KEYS:
+                records[key][target] = info[key][rows]
+            bar.update(len(rows))
+    bar.close()
+    records["outcome"] = outcome
+    return records
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial rate."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
+    """Mean and Student-t 95% interval (nan when empty)."""
+    from scipy import stats
+
+    values = values[np.isfinite(values)]
+    if len(values) == 0:
+        return math.nan, (math.nan, math.nan)
+    mean = float(values.mean())
+    if len(values) == 1:
+        return mean, (math.nan, math.nan)
+    half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values)))
+    return mean, (mean - half, mean + half)
+
+
+def summarize(records: dict[str, np.ndarray]) -> dict:
+    """{"metrics": ..., "ci95": ..., "episodes": K}; rates as fractions."""
+    outcome = records["outcome"]
+    n = len(outcome)
+    metrics, ci = {}, {}
+    for key in RATE_KEYS:
+        count = int(np.sum(outcome == OUTCOME_NAMES.index(key)))
+        metrics[key] = count / n if n else math.nan
+        ci[key] = list(wilson_interval(count, n))
+    success = outcome == OUTCOME_NAMES.index("success")
+    metrics["nav_time_s"], interval = mean_interval(records["nav_time_s"][success])
+    ci["nav_time_s"] = list(interval)
+    for key in EPISODE_KEYS[1:]:
+        metrics[key], interval = mean_interval(records[key])
+        ci[key] = list(interval)
+    return {"metrics": metrics, "ci95": ci, "episodes": n}
+
+
+_ROWS = (
+    ("Success rate (%)", "success", 100.0),
+    ("Dynamic collision rate (%)", "collision_dynamic", 100.0),
+    ("Static collision rate (%)", "collision_static", 100.0),
+    ("Contact loss rate (%)", "contact_loss", 100.0),
+    ("Timeout rate (%)", "timeout", 100.0),
+    ("Navigation time (s)", "nav_time_s", 1.0),
+    ("Min. human distance (m)", "min_human_distance_m", 1.0),
+    ("Steps in intimate zone (%)", "intimate_share", 100.0),
+    ("Path length (m)", "path_length_m", 1.0),
+    ("Mean jerk (m/s^3)", "mean_jerk_mps3", 1.0),
+)
+
+
+def format_table(summary: dict, title: str) -> str:
+    """A plain-text table: metric, value, 95% interval."""
+    lines = [title, f"{'metric':<28} {'value':>8}   95% CI"]
+    for label, key, scale in _ROWS:
+        value = summary["metrics"][key] * scale
+        low, high = (v * scale for v in summary["ci95"][key])
+        lines.append(f"{label:<28} {value:>8.2f}   [{low:.2f}, {high:.2f}]")
+    lines.append(f"episodes: {summary['episodes']}")
+    return "\n".join(lines)

@@ -1,0 +1,43 @@
+"""Gymnasium spaces of the fast world's observation and action (one episode; batch them for B).
+
+Keys (float32 unless noted):
+- "robot_node" (9,): [p_rx, p_ry, v_rx, v_ry, g_rx, g_ry, v_max, theta, rho_robot], the paper's
+  x^t; positions and goal absolute (world frame), as DS-RNN's robot_node (px, py, r, gx, gy, v_pref, theta).
+- "robot_temporal_edge" (4,): [p_rx, p_ry, v_rx, v_ry], absolute; DS-RNN's temporal edge is the
+  velocity, the paper adds the position.
+- "spatial_edges" (N, 2): each human's believed position minus the robot's. A human in view is
+  seen exactly; one out of view keeps moving at its last seen velocity; a human never seen sits at
+  DS-RNN's dummy point (15, 15) (ObservationConfig.unseen_position_m). Absent humans likewise.
+- "visible_mask" (N,) bool: in the field of view (70 deg about the base heading) and present.
+- "patient_velocity" (2,): the hands' velocity plus N(0, noise^2) per axis (a gait EKF's error).
+- "lidar" (n_beams,): only with ObservationConfig.lidar; front-lidar ranges over 270 deg against
+  humans and static obstacles, clipped to the max range (conav_drake.perception.raycast).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from conav_drake.world.config import ScenarioConfig
+
+
+def observation_spaces(config: ScenarioConfig) -> tuple[spaces.Dict, spaces.Box]:
+    """(observation space, action space) of one episode."""
+    n = config.humans
+    unbounded = dict(low=-np.inf, high=np.inf, dtype=np.float32)
+    items = {
+        "robot_node": spaces.Box(shape=(9,), **unbounded),
+        "robot_temporal_edge": spaces.Box(shape=(4,), **unbounded),
+        "spatial_edges": spaces.Box(shape=(n, 2), **unbounded),
+        "visible_mask": spaces.Box(low=0, high=1, shape=(n,), dtype=np.bool_),
+        "patient_velocity": spaces.Box(shape=(2,), **unbounded),
+    }
+    if config.observation.lidar:
+        items["lidar"] = spaces.Box(
+            low=0.0, high=config.observation.lidar_max_range_m, shape=(config.observation.lidar_beams,), dtype=np.float32
+        )
+    v_max = config.robot.max_speed_mps
+    # Commands beyond v_max are accepted and scaled down to |v| = v_max by the world.
+    action = spaces.Box(low=-v_max, high=v_max, shape=(2,), dtype=np.float32)
+    return spaces.Dict(items), action

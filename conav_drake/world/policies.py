@@ -1,0 +1,130 @@
+"""Robot policies for the fast world and the protocol they share.
+
+A policy is any object with
+
+    __call__(observation: dict[str, np.ndarray]) -> np.ndarray   # (B, 2) velocity commands
+    reset(done: np.ndarray) -> None                               # (B,) bool: episodes that ended
+
+`reset` is called after each step with the episodes that ended (and were auto-reset), so a
+recurrent or stateful policy can clear those rows. A safety filter sits between a policy and the
+world with `Filtered(policy, filter)`, where `filter(observation, actions) -> actions`; the filter
+may read the world's state (e.g. `world.human_position`) for its constraints.
+
+The scripted policies are patient-unaware, so evaluation works before learning exists:
+`straight` drives at v_max to the goal, `orca` treats the robot as an ORCA agent (DS-RNN's ORCA
+baseline: it knows the humans it sees, their velocities and radii, and the static map).
+`patient_follow` is privileged (it reads the true patient position) and exists to measure the
+patient models under a robot that does the best it can to keep contact (docs/world.md).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+import numpy as np
+
+from conav_drake.config import ConfigError
+from conav_drake.world.orca import orca_velocities
+
+
+class Policy(Protocol):
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray: ...
+
+    def reset(self, done: np.ndarray) -> None: ...
+
+
+def _goal_velocity(observation, speed: float, dt: float) -> np.ndarray:
+    """Towards the goal at `speed`, slowing so as to stop on it rather than overshoot."""
+    node = observation["robot_node"].astype(float)
+    to_goal = node[:, 4:6] - node[:, 0:2]
+    distance = np.linalg.norm(to_goal, axis=-1, keepdims=True)
+    step_speed = np.minimum(speed, distance / dt)
+    return to_goal / np.where(distance > 0, distance, 1.0) * step_speed
+
+
+class StraightPolicy:
+    """Straight to the goal at v_max."""
+
+    def __init__(self, world):
+        self.speed = world.config.robot.max_speed_mps
+        self.dt = world.config.dt_s
+
+    def __call__(self, observation):
+        return _goal_velocity(observation, self.speed, self.dt)
+
+    def reset(self, done):
+        pass
+
+
+class OrcaPolicy:
+    """The robot as an ORCA agent heading for its goal, avoiding the humans in its field of view."""
+
+    def __init__(self, world):
+        self.world = world
+
+    def __call__(self, observation):
+        w = self.world
+        config = w.config
+        crowd = config.crowd.orca
+        b, n = w.human_present.shape
+        visible = observation["visible_mask"].astype(bool)
+        position = np.concatenate([w.robot_position[:, None], w.human_position], axis=1)
+        velocity = np.concatenate([w.robot_velocity[:, None], w.human_velocity], axis=1)
+        radius = np.concatenate([np.full((b, 1), config.robot.radius_m), w.human_radius], axis=1) + 0.01 + crowd.safety_space
+        max_speed = np.concatenate([np.full((b, 1), config.robot.max_speed_mps), w.human_speed], axis=1)
+        pref = np.zeros_like(position)
+        pref[:, 0] = _goal_velocity(observation, config.robot.max_speed_mps, config.dt_s)
+        sees = np.zeros((b, n + 1, n + 1), dtype=bool)
+        sees[:, 0, 1:] = visible
+        edges = w.edges if w.layout.has_obstacles else None
+        return orca_velocities(position, velocity, radius, max_speed, pref, sees, crowd, config.dt_s, edges)[:, 0]
+
+    def reset(self, done):
+        pass
+
+
+class PatientFollowPolicy:
+    """Privileged: heads for the goal but moves the handle onto the patient's hands first.
+
+    The command is the goal velocity, limited in acceleration, plus the correction that would put
+    the handle on the hands within one step; it measures how much contact any robot can keep.
+    """
+
+    def __init__(self, world, acceleration_mps2: float = 1.0):
+        self.world = world
+        self.max_step = acceleration_mps2 * world.config.dt_s
+
+    def __call__(self, observation):
+        w = self.world
+        dt = w.config.dt_s
+        goal = _goal_velocity(observation, w.config.robot.max_speed_mps, dt)
+        change = goal - w.robot_velocity
+        size = np.linalg.norm(change, axis=-1, keepdims=True)
+        goal = w.robot_velocity + change * np.minimum(1.0, self.max_step / np.where(size > 0, size, 1.0))
+        correction = (w.patient_position - w.handle_position()) / dt
+        return goal + correction
+
+    def reset(self, done):
+        pass
+
+
+class Filtered:
+    """A policy whose actions pass through `filter(observation, actions) -> actions`."""
+
+    def __init__(self, policy: Policy, action_filter: Callable[[dict, np.ndarray], np.ndarray]):
+        self.policy, self.action_filter = policy, action_filter
+
+    def __call__(self, observation):
+        return self.action_filter(observation, self.policy(observation))
+
+    def reset(self, done):
+        self.policy.reset(done)
+
+
+SCRIPTED_POLICIES = {"straight": StraightPolicy, "orca": OrcaPolicy, "patient_follow": PatientFollowPolicy}
+
+
+def make_policy(name: str, world) -> Policy:
+    if name not in SCRIPTED_POLICIES:
+        raise ConfigError(f"policy: must be one of {sorted(SCRIPTED_POLICIES)}, got {name!r}")
+    return SCRIPTED_POLICIES[name](world)

@@ -1,0 +1,337 @@
+"""Scenario layouts and bounded-work placement of the robot, the humans and the furniture.
+
+A layout answers four questions for a batch of episodes being reset: where the static obstacles
+are, where the robot starts and goes, where candidate humans could start and go, and where a
+human goes next. Placement is random sequential adsorption as in DS-RNN's crowd_sim (a human is
+accepted when it keeps `radius_i + radius_j + discomfort` from every earlier agent's position and
+goal), but with bounded work: a fixed number of candidates per human and round, a fixed number of
+rounds, then a restart of that episode, and after a fixed number of restarts a ConfigError saying
+the density cannot be placed. DS-RNN instead retries forever and hangs once a configuration jams.
+Restarting only the jammed episodes keeps DS-RNN's distribution (RSA conditioned on finishing).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conav_drake.config import ConfigError
+from conav_drake.world.config import ScenarioConfig
+from conav_drake.world.geometry import (
+    Polygons,
+    box_vertices,
+    distance_to_obstacles,
+    edges_of,
+    inside_polygons,
+    pack_polygons,
+    regular_polygon_vertices,
+)
+
+# Humans keep this much room from furniture and walls when placed (their goals too).
+_OBSTACLE_CLEARANCE_M = 0.1
+# Absent humans (episodes with fewer than N) wait here, far from everything, and are masked out.
+PARKED_POSITION_M = 1.0e4
+
+
+def _clearance(points: np.ndarray, polygons: Polygons) -> np.ndarray:
+    """(n, Q) distance from points (n, Q, 2) to the obstacles of their episode (inf if none)."""
+    if polygons.vertices.shape[1] == 0:
+        return np.full(points.shape[:2], np.inf)
+    return distance_to_obstacles(points, edges_of(polygons), inside_polygons(points, polygons))
+
+
+class Layout:
+    """Base class: a layout without static obstacles."""
+
+    has_obstacles = False
+
+    def __init__(self, config: ScenarioConfig):
+        self.config = config
+
+    def obstacles(self, rng: np.random.Generator, n: int) -> Polygons:
+        return Polygons.empty(n)
+
+    def robot_start_goal(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def human_candidates(self, rng, speed: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate (start, goal) pairs (n, k, 2) each for humans with preferred speeds (n,)."""
+        raise NotImplementedError
+
+    def goal_candidates(self, rng, position: np.ndarray, speed: np.ndarray, k: int) -> np.ndarray:
+        """Candidate next goals (m, k, 2) for humans at position (m, 2)."""
+        raise NotImplementedError
+
+
+class CircleCrossing(Layout):
+    """DS-RNN's circle crossing (crowd_sim.generate_circle_crossing_human)."""
+
+    def _on_circle(self, rng, speed: np.ndarray, k: int) -> np.ndarray:
+        radius = self.config.circle_crossing.circle_radius_m
+        angle = rng.random((len(speed), k)) * 2.0 * np.pi
+        # DS-RNN: noise (U - 0.5) * v_pref on each axis, v_pref = 1 for a static human.
+        scale = np.where(speed > 0.0, speed, 1.0)[:, None, None]
+        noise = (rng.random((len(speed), k, 2)) - 0.5) * scale
+        return radius * np.stack([np.cos(angle), np.sin(angle)], axis=-1) + noise
+
+    def robot_start_goal(self, rng, n):
+        radius = self.config.circle_crossing.circle_radius_m
+        travel = self.config.circle_crossing.robot_min_travel_m
+        start, goal = np.zeros((n, 2)), np.zeros((n, 2))
+        todo = np.arange(n)
+        for _ in range(self.config.placement_restarts + 1):
+            draws = rng.uniform(-radius, radius, (len(todo), 64, 4))
+            ok = np.linalg.norm(draws[..., :2] - draws[..., 2:], axis=-1) >= travel
+            first = np.argmax(ok, axis=1)
+            pick = draws[np.arange(len(todo)), first]
+            done = ok.any(axis=1)
+            start[todo[done]], goal[todo[done]] = pick[done, :2], pick[done, 2:]
+            todo = todo[~done]
+            if len(todo) == 0:
+                return start, goal
+        raise ConfigError(f"circle_crossing.robot_min_travel_m: {travel} m is too far for a circle of {radius} m")
+
+    def human_candidates(self, rng, speed, k):
+        start = self._on_circle(rng, speed, k)
+        return start, -start
+
+    def goal_candidates(self, rng, position, speed, k):
+        return self._on_circle(rng, speed, k)
+
+
+class HospitalCorridor(Layout):
+    """A corridor along x: walls, furniture and static people along the walls, walkers both ways."""
+
+    has_obstacles = True
+    # (length along the wall, depth from the wall) of each furniture kind; discs are (diameter, diameter).
+    _BED, _CHAIR, _CART = (2.1, 1.0), (0.5, 0.5), (0.8, 0.5)
+    _STANDING_RADIUS, _SITTING_RADIUS = 0.25, 0.35
+    _GAP_M = 0.3  # between pieces along the corridor
+    _KEEP_FREE_M = 1.0  # no furniture this close (in x) to the robot's start and goal
+
+    def __init__(self, config):
+        super().__init__(config)
+        c = config.hospital_corridor
+        self.items = (
+            [("box", self._BED)] * c.beds
+            + [("box", self._CHAIR)] * c.chairs
+            + [("box", self._CART)] * c.carts
+            + [("disc", (2 * self._STANDING_RADIUS,) * 2)] * c.standing_people
+            + [("disc", (2 * self._SITTING_RADIUS,) * 2)] * c.sitting_people
+        )
+
+    def obstacles(self, rng, n):
+        c = self.config.hospital_corridor
+        half_l, half_w = c.length_m / 2, c.width_m / 2
+        walls = [
+            np.array([[-half_l, -half_w], [half_l, -half_w]]),
+            np.array([[half_l, half_w], [-half_l, half_w]]),
+            np.array([[-half_l, half_w], [-half_l, -half_w]]),
+            np.array([[half_l, -half_w], [half_l, half_w]]),
+        ]
+        # Pieces along the walls, never overlapping in x (so one side is always free to pass);
+        # episodes whose pieces jam are redrawn, a bounded number of times.
+        pieces = np.zeros((n, len(self.items), 8, 2))
+        todo = np.arange(n)
+        for _attempt in range(self.config.placement_restarts + 1):
+            drawn, jammed = self._furniture(rng, len(todo))
+            pieces[todo[~jammed]] = drawn[~jammed]
+            todo = todo[jammed]
+            if len(todo) == 0:
+                break
+        else:
+            raise ConfigError(
+                "hospital_corridor: the furniture does not fit along the corridor "
+                f"(length_m={c.length_m}); use fewer beds/chairs/carts/people or a longer corridor"
+            )
+        num_walls = len(walls)
+        vertices = np.zeros((n, num_walls + len(self.items), 8, 2))
+        counts = np.zeros((n, num_walls + len(self.items)), dtype=int)
+        for w, wall in enumerate(walls):
+            vertices[:, w, :2], counts[:, w] = wall, 2
+        vertices[:, num_walls:] = pieces
+        counts[:, num_walls:] = [4 if kind == "box" else 8 for kind, _ in self.items]
+        return Polygons(vertices, counts)
+
+    def _furniture(self, rng, n):
+        """Vertices (n, items, 8, 2) of the furniture (boxes use the first 4), and jammed episodes."""
+        c = self.config.hospital_corridor
+        half_l, half_w = c.length_m / 2, c.width_m / 2
+        intervals = np.zeros((n, 0, 2))
+        keep_free = np.array([[c.robot_start_x_m, c.goal_x_m]])
+        pieces = np.zeros((n, len(self.items), 8, 2))
+        jammed = np.zeros(n, dtype=bool)
+        k = self.config.placement_candidates * self.config.placement_rounds
+        for i, (kind, (length, depth)) in enumerate(self.items):
+            x = rng.uniform(-half_l + length / 2 + 0.5, half_l - length / 2 - 0.5, (n, k))
+            lo, hi = x - length / 2 - self._GAP_M, x + length / 2 + self._GAP_M
+            free = ~np.any((lo[..., None] < intervals[:, None, :, 1]) & (hi[..., None] > intervals[:, None, :, 0]), axis=-1)
+            free &= np.all(np.abs(x[..., None] - keep_free[:, None, :]) > self._KEEP_FREE_M + length / 2, axis=-1)
+            jammed |= ~free.any(axis=1)
+            choice = x[np.arange(n), np.argmax(free, axis=1)]
+            intervals = np.concatenate([intervals, np.stack([choice - length / 2, choice + length / 2], -1)[:, None]], 1)
+            side = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+            centre = np.stack([choice, side * (half_w - depth / 2 - 0.05)], axis=-1)
+            if kind == "box":
+                pieces[:, i, :4] = box_vertices(centre, np.array([length, depth]), np.zeros(n))
+            else:
+                pieces[:, i] = regular_polygon_vertices(centre, np.full(n, depth / 2))
+        return pieces, jammed
+
+    def robot_start_goal(self, rng, n):
+        c = self.config.hospital_corridor
+        start = np.stack([np.full(n, c.robot_start_x_m), rng.uniform(-0.3, 0.3, n)], axis=-1)
+        goal = np.stack([np.full(n, c.goal_x_m), rng.uniform(-0.3, 0.3, n)], axis=-1)
+        return start, goal
+
+    def _lane_points(self, rng, shape):
+        c = self.config.hospital_corridor
+        half_l, half_w = c.length_m / 2, c.width_m / 2
+        x = rng.uniform(-half_l + 0.5, half_l - 0.5, shape)
+        y = rng.uniform(-half_w + 0.5, half_w - 0.5, shape)
+        return np.stack([x, y], axis=-1)
+
+    def _end_goal(self, rng, towards_positive: np.ndarray):
+        c = self.config.hospital_corridor
+        x = np.where(towards_positive, 1.0, -1.0) * (c.length_m / 2 - 1.0)
+        y = rng.uniform(-c.width_m / 2 + 0.5, c.width_m / 2 - 0.5, x.shape)
+        return np.stack([x, y], axis=-1)
+
+    def human_candidates(self, rng, speed, k):
+        start = self._lane_points(rng, (len(speed), k))
+        return start, self._end_goal(rng, rng.random((len(speed), k)) < 0.5)
+
+    def goal_candidates(self, rng, position, speed, k):
+        # Walk to the far end: the end the human is not at.
+        return self._end_goal(rng, np.repeat((position[:, 0] < 0.0)[:, None], k, axis=1))
+
+
+class FreeForm(Layout):
+    """Obstacles and regions from YAML (ScenarioConfig.free_form)."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        form = config.free_form
+        polygons = []
+        for obstacle in form.obstacles:
+            if obstacle.polygon is not None:
+                polygons.append(np.asarray(obstacle.polygon, float))
+            elif obstacle.segment is not None:
+                polygons.append(np.asarray(obstacle.segment, float))
+            elif obstacle.box is not None:
+                cx, cy, length, width, yaw = obstacle.box
+                polygons.append(box_vertices([cx, cy], [length, width], yaw))
+            else:
+                cx, cy, r = obstacle.disc
+                polygons.append(regular_polygon_vertices([cx, cy], r))
+        self.polygons = polygons
+        self.has_obstacles = bool(polygons)
+        self.spawn = np.array([[r.x_min, r.y_min, r.x_max, r.y_max] for r in form.human_spawn_regions])
+        self.goals = np.array([[r.x_min, r.y_min, r.x_max, r.y_max] for r in form.human_goal_regions])
+        self.robot_start = form.robot_start_region
+        self.robot_goal = form.robot_goal_region
+
+    def obstacles(self, rng, n):
+        width = max([len(p) for p in self.polygons] + [2])
+        return pack_polygons([self.polygons] * n, max_polygons=len(self.polygons), max_vertices=width)
+
+    @staticmethod
+    def _in_regions(rng, regions: np.ndarray, shape) -> np.ndarray:
+        chosen = regions[rng.integers(len(regions), size=shape)]
+        u = rng.random(shape + (2,))
+        return chosen[..., :2] + u * (chosen[..., 2:] - chosen[..., :2])
+
+    def robot_start_goal(self, rng, n):
+        polygons = self.obstacles(rng, n)
+        margin = self.config.robot.radius_m + self.config.reward.static_distance_m
+        out = []
+        for region in (self.robot_start, self.robot_goal):
+            box = np.array([[region.x_min, region.y_min, region.x_max, region.y_max]])
+            k = self.config.placement_candidates * self.config.placement_rounds
+            points = self._in_regions(rng, box, (n, k))
+            ok = _clearance(points, polygons) > margin
+            if not ok.any(axis=1).all():
+                raise ConfigError(f"free_form: no point of region {box[0].tolist()} keeps the robot {margin:.2f} m from obstacles")
+            out.append(points[np.arange(n), np.argmax(ok, axis=1)])
+        return out[0], out[1]
+
+    def human_candidates(self, rng, speed, k):
+        shape = (len(speed), k)
+        return self._in_regions(rng, self.spawn, shape), self._in_regions(rng, self.goals, shape)
+
+    def goal_candidates(self, rng, position, speed, k):
+        return self._in_regions(rng, np.concatenate([self.spawn, self.goals]), (len(position), k))
+
+
+LAYOUTS = {"circle_crossing": CircleCrossing, "hospital_corridor": HospitalCorridor, "free_form": FreeForm}
+
+
+def make_layout(config: ScenarioConfig) -> Layout:
+    return LAYOUTS[config.kind](config)
+
+
+def valid_candidates(
+    candidates: np.ndarray,
+    radius: np.ndarray,
+    others: np.ndarray,
+    other_radius: np.ndarray,
+    other_mask: np.ndarray,
+    discomfort: float,
+) -> np.ndarray:
+    """(n, k) whether each candidate point keeps radius + other_radius + discomfort from every other.
+
+    candidates (n, k, 2), radius (n,), others (n, M, 2), other_radius (n, M), other_mask (n, M).
+    """
+    gap = np.linalg.norm(candidates[:, :, None] - others[:, None], axis=-1)
+    need = radius[:, None, None] + other_radius[:, None] + discomfort
+    return ~np.any((gap < need) & other_mask[:, None], axis=-1)
+
+
+def place_humans(
+    rng: np.random.Generator,
+    layout: Layout,
+    polygons: Polygons,
+    robot_start: np.ndarray,
+    robot_goal: np.ndarray,
+    radius: np.ndarray,
+    speed: np.ndarray,
+    present: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Starts and goals (n, N, 2) of the present humans; and which episodes jammed (n,) and must restart."""
+    config = layout.config
+    n, count = radius.shape
+    k = config.placement_candidates
+    discomfort = config.reward.discomfort_distance_m
+    robot_radius = config.robot.radius_m
+    start = np.full((n, count, 2), PARKED_POSITION_M)
+    start += np.arange(count)[None, :, None] * 10.0  # parked humans stay apart from each other
+    goal = start.copy()
+    # Earlier agents' positions and goals, as DS-RNN checks them: robot start and goal, then humans.
+    others = np.concatenate([robot_start[:, None], robot_goal[:, None], start, goal], axis=1)
+    other_radius = np.concatenate([np.full((n, 2), robot_radius), radius, radius], axis=1)
+    other_mask = np.zeros((n, 2 + 2 * count), dtype=bool)
+    other_mask[:, :2] = True
+    jammed = np.zeros(n, dtype=bool)
+    rows_all = np.arange(n)
+    for i in range(count):
+        todo = rows_all[present[:, i] & ~jammed]
+        for _ in range(config.placement_rounds):
+            if len(todo) == 0:
+                break
+            cand_start, cand_goal = layout.human_candidates(rng, speed[todo, i], k)
+            ok = valid_candidates(cand_start, radius[todo, i], others[todo], other_radius[todo], other_mask[todo], discomfort)
+            if layout.has_obstacles:
+                need = radius[todo, i][:, None] + _OBSTACLE_CLEARANCE_M
+                sub = polygons.select(todo)
+                ok &= (_clearance(cand_start, sub) > need) & (_clearance(cand_goal, sub) > need)
+            found = ok.any(axis=1)
+            first = np.argmax(ok, axis=1)
+            rows = todo[found]
+            start[rows, i] = cand_start[found, first[found]]
+            goal[rows, i] = cand_goal[found, first[found]]
+            others[rows, 2 + i] = start[rows, i]
+            others[rows, 2 + count + i] = goal[rows, i]
+            other_mask[rows, 2 + i] = True
+            other_mask[rows, 2 + count + i] = True
+            todo = todo[~found]
+        jammed[todo] = True
+    return start, goal, jammed

@@ -1,0 +1,385 @@
+"""The batched co-navigation world: B independent episodes advanced together by `step(actions)`.
+
+State per episode (all numpy, float64 inside, float32 in observations): the holonomic robot
+(position, velocity, fixed heading facing the goal at reset, goal), the patient's hands, N humans
+(padded: `human_present` masks episodes with fewer), static obstacles, step counters and running
+metrics. One step (dt = 0.25 s, paper Eq. 8):
+
+1. clip the commanded robot velocity to |v| <= v_max;
+2. the crowd model gives every human its velocity from the current state;
+3. the patient model gives the hands' velocity;
+4. everything moves by v dt;
+5. reward (Eq. 5/6) and outcome from the new distances (conav_drake.world.reward);
+6. humans that reached their goal, or drew a random goal change, get a new goal;
+7. the observation; episodes that ended are reset in place (gymnasium's same-step autoreset) and
+   their final observation and metrics are returned in `info`.
+
+Randomness comes from one numpy Generator seeded at construction or by `reset(seed=...)`: the same
+seed and batch size give bit-identical episodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conav_drake.config import ConfigError
+from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE, LIDAR_FOV_RAD, PATIENT_BODY_RADIUS_M, PATIENT_REACH_M
+from conav_drake.world.config import ScenarioConfig
+from conav_drake.world.geometry import Polygons, distance_to_obstacles, edges_of, inside_polygons, segments_for_raycast
+from conav_drake.world.observation import observation_spaces
+from conav_drake.world.orca import orca_velocities
+from conav_drake.world.patients import PatientState, patient_velocity
+from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
+from conav_drake.world.scenarios import PARKED_POSITION_M, make_layout, place_humans, valid_candidates
+from conav_drake.world.social_force import social_force_velocities
+
+# DS-RNN's ORCA adds this to every radius on top of the safety space (crowd_nav/policy/orca.py).
+_ORCA_RADIUS_PAD_M = 0.01
+# Edge-to-edge distance that counts as inside a human's intimate zone (Joosse et al.: 0-0.45 m).
+INTIMATE_DISTANCE_M = 0.45
+_HANDLE_XY = np.array(HANDLE_IN_BASE[:2])
+
+
+def rotate(heading: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """R(heading) @ xy for a batch of headings (B,) and one or a batch of vectors."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
+
+
+class CoNavWorld:
+    """B co-navigation episodes of one scenario (see the module docstring)."""
+
+    def __init__(self, config: ScenarioConfig, num_envs: int, seed: int | None = None):
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ConfigError(f"num_envs: must be a positive integer, got {num_envs!r}")
+        self.config = config
+        self.num_envs = num_envs
+        self.layout = make_layout(config)
+        self.single_observation_space, self.single_action_space = observation_spaces(config)
+        self.rng = np.random.default_rng(seed)
+        b, n = num_envs, config.humans
+        self.robot_position = np.zeros((b, 2))
+        self.robot_velocity = np.zeros((b, 2))
+        self.robot_heading = np.zeros(b)
+        self.robot_goal = np.zeros((b, 2))
+        self.patient_position = np.zeros((b, 2))  # the hands
+        self.patient_velocity = np.zeros((b, 2))
+        self.patient_state = PatientState.zeros(b, config.patient)
+        self.human_position = np.full((b, n, 2), PARKED_POSITION_M)
+        self.human_velocity = np.zeros((b, n, 2))
+        self.human_goal = np.full((b, n, 2), PARKED_POSITION_M)
+        self.human_radius = np.full((b, n), config.crowd.radius_m)
+        self.human_speed = np.full((b, n), config.crowd.preferred_speed_mps)
+        self.human_present = np.zeros((b, n), dtype=bool)
+        self.polygons = self.layout.obstacles(self.rng, b) if self.layout.has_obstacles else Polygons.empty(b)
+        self.edges = edges_of(self.polygons)
+        self.last_seen = np.zeros((b, n, 4))  # DS-RNN's belief: position and velocity of each human
+        self.steps = np.zeros(b, dtype=int)
+        self.episode_id = np.zeros(b, dtype=int)
+        self._next_episode_id = 0
+        self.previous_goal_distance = np.zeros(b)
+        self.path_length = np.zeros(b)
+        self.min_human_distance = np.full(b, np.inf)
+        self.intimate_steps = np.zeros(b, dtype=int)
+        self.previous_acceleration = np.zeros((b, 2))
+        self.jerk_sum = np.zeros(b)
+        self._needs_reset = True
+
+    # ----------------------------------------------------------------------------------------- reset
+    def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
+        """Resets all episodes (re-seeding when `seed` is given) and returns the observation."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+            self._next_episode_id = 0
+        self._reset_rows(np.arange(self.num_envs))
+        self._needs_reset = False
+        return self._observe(np.arange(self.num_envs), reset=True)
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        config, rng = self.config, self.rng
+        n_rows, n = len(rows), config.humans
+        todo = rows
+        for _attempt in range(config.placement_restarts + 1):
+            m = len(todo)
+            polygons = self.layout.obstacles(rng, m) if self.layout.has_obstacles else Polygons.empty(m)
+            start, goal = self.layout.robot_start_goal(rng, m)
+            if config.crowd.randomize_attributes:
+                radius = rng.uniform(*config.crowd.radius_range_m, (m, n))
+                speed = rng.uniform(*config.crowd.speed_range_mps, (m, n))
+            else:
+                radius = np.full((m, n), config.crowd.radius_m)
+                speed = np.full((m, n), config.crowd.preferred_speed_mps)
+            low = n if config.humans_min is None else config.humans_min
+            count = rng.integers(low, n + 1, m)
+            present = np.arange(n)[None, :] < count[:, None]
+            h_start, h_goal, jammed = place_humans(rng, self.layout, polygons, start, goal, radius, speed, present)
+            done = ~jammed
+            rows_done = todo[done]
+            if self.layout.has_obstacles:
+                self.polygons.assign(rows_done, polygons.select(np.flatnonzero(done)))
+            self.robot_position[rows_done] = start[done]
+            self.robot_goal[rows_done] = goal[done]
+            self.human_position[rows_done] = h_start[done]
+            self.human_goal[rows_done] = h_goal[done]
+            self.human_radius[rows_done] = radius[done]
+            self.human_speed[rows_done] = speed[done]
+            self.human_present[rows_done] = present[done]
+            todo = todo[jammed]
+            if len(todo) == 0:
+                break
+        else:
+            raise ConfigError(
+                f"humans: could not place {n} humans in scenario {config.kind!r} within "
+                f"{config.placement_restarts} restarts of {config.placement_rounds} rounds x "
+                f"{config.placement_candidates} candidates: the density is too high (lower humans, or enlarge the layout)"
+            )
+        if self.layout.has_obstacles:
+            self.edges = edges_of(self.polygons)
+        to_goal = self.robot_goal[rows] - self.robot_position[rows]
+        self.robot_heading[rows] = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        self.robot_velocity[rows] = 0.0
+        self.patient_position[rows] = self.handle_position()[rows]  # the patient holds the handle
+        self.patient_velocity[rows] = 0.0
+        self.patient_state.reset_rows(rows)
+        self.human_velocity[rows] = 0.0
+        self.steps[rows] = 0
+        self.episode_id[rows] = self._next_episode_id + np.arange(n_rows)
+        self._next_episode_id += n_rows
+        self.previous_goal_distance[rows] = np.linalg.norm(to_goal, axis=-1)
+        self.path_length[rows] = 0.0
+        self.min_human_distance[rows] = np.inf
+        self.intimate_steps[rows] = 0
+        self.previous_acceleration[rows] = 0.0
+        self.jerk_sum[rows] = 0.0
+        self.last_seen[rows, :, :2] = np.asarray(config.observation.unseen_position_m)
+        self.last_seen[rows, :, 2:] = 0.0
+
+    # ------------------------------------------------------------------------------------ geometry
+    def handle_position(self) -> np.ndarray:
+        """(B, 2) the handle point: robot position + R(heading) @ HANDLE_IN_BASE[:2]."""
+        return self.robot_position + rotate(self.robot_heading, _HANDLE_XY)
+
+    def patient_body_position(self) -> np.ndarray:
+        """(B, 2) the patient's body centre: PATIENT_REACH_M behind the hands, facing the robot."""
+        return self.patient_position + rotate(self.robot_heading, np.array([-PATIENT_REACH_M, 0.0]))
+
+    def distances(self) -> dict[str, np.ndarray]:
+        """The reward's distances (B,) for the current state: d_min, d_pr, d_o, d_goal."""
+        robot_radius = self.config.robot.radius_m
+        gaps = np.linalg.norm(self.human_position - self.robot_position[:, None], axis=-1)
+        gaps = gaps - self.human_radius - robot_radius
+        d_min = np.where(self.human_present, gaps, np.inf).min(axis=1, initial=np.inf)
+        d_pr = np.linalg.norm(self.handle_position() - self.patient_position, axis=-1)
+        if self.layout.has_obstacles:
+            centre = self.robot_position[:, None]
+            inside = inside_polygons(centre, self.polygons)
+            d_o = distance_to_obstacles(centre, self.edges, inside)[:, 0] - robot_radius
+        else:
+            d_o = np.full(self.num_envs, np.inf)
+        d_goal = np.linalg.norm(self.robot_goal - self.robot_position, axis=-1)
+        return {"d_min": d_min, "d_pr": d_pr, "d_o": d_o, "d_goal": d_goal}
+
+    # ------------------------------------------------------------------------------------- crowd
+    def _crowd_velocities(self) -> np.ndarray:
+        config = self.config
+        crowd = config.crowd
+        b, n = self.human_present.shape
+        present = self.human_present
+        position, velocity = self.human_position, self.human_velocity
+        radius, goal = self.human_radius, self.human_goal
+        sees = present[:, :, None] & present[:, None, :] & ~np.eye(n, dtype=bool)
+        if crowd.react_to_robot:
+            # The robot and the patient's body join as agents that every human sees (they see no one).
+            extra_pos = np.stack([self.robot_position, self.patient_body_position()], axis=1)
+            extra_vel = np.stack([self.robot_velocity, self.patient_velocity], axis=1)
+            extra_rad = np.tile([config.robot.radius_m, PATIENT_BODY_RADIUS_M], (b, 1))
+            position = np.concatenate([position, extra_pos], axis=1)
+            velocity = np.concatenate([velocity, extra_vel], axis=1)
+            radius = np.concatenate([radius, extra_rad], axis=1)
+            goal = np.concatenate([goal, extra_pos], axis=1)
+            full = np.zeros((b, n + 2, n + 2), dtype=bool)
+            full[:, :n, :n] = sees
+            full[:, :n, n:] = present[:, :, None]
+            sees = full
+        speed = np.concatenate([self.human_speed, np.zeros((b, position.shape[1] - n))], axis=1)
+        edges = self.edges if self.layout.has_obstacles else None
+        if crowd.model == "orca":
+            # DS-RNN's ORCA: preferred velocity towards the goal, unit length when farther than 1 m.
+            to_goal = goal - position
+            length = np.linalg.norm(to_goal, axis=-1, keepdims=True)
+            pref = np.where(length > 1.0, to_goal / np.where(length > 0, length, 1.0), to_goal)
+            padded = radius + _ORCA_RADIUS_PAD_M + crowd.orca.safety_space
+            new = orca_velocities(position, velocity, padded, speed, pref, sees, crowd.orca, config.dt_s, edges)
+        else:
+            new = social_force_velocities(position, velocity, radius, speed, goal, sees, crowd.social_force, config.dt_s, edges)
+        return np.where(present[..., None], new[:, :n], 0.0)
+
+    def _update_human_goals(self) -> None:
+        crowd = self.config.crowd
+        rng = self.rng
+        arrived = self.human_present & (
+            np.linalg.norm(self.human_goal - self.human_position, axis=-1) < self.human_radius
+        )
+        change = arrived & (rng.random(arrived.shape) <= crowd.end_goal_change_chance)
+        periodic = (self.steps % crowd.goal_change_interval_steps == 0)[:, None]
+        change |= self.human_present & periodic & (rng.random(arrived.shape) <= crowd.goal_change_chance)
+        rows, cols = np.nonzero(change)
+        if len(rows) == 0:
+            return
+        k = self.config.placement_candidates
+        candidates = self.layout.goal_candidates(rng, self.human_position[rows, cols], self.human_speed[rows, cols], k)
+        # As DS-RNN: the new goal keeps clear of the robot and of the other humans' positions and goals.
+        others = np.concatenate([self.robot_position[rows, None], self.human_position[rows], self.human_goal[rows]], axis=1)
+        n = self.config.humans
+        other_radius = np.concatenate([np.full((len(rows), 1), self.config.robot.radius_m), self.human_radius[rows], self.human_radius[rows]], axis=1)
+        mask = np.concatenate([np.ones((len(rows), 1), bool), self.human_present[rows], self.human_present[rows]], axis=1)
+        mask[np.arange(len(rows)), 1 + cols] = False
+        mask[np.arange(len(rows)), 1 + n + cols] = False
+        ok = valid_candidates(candidates, self.human_radius[rows, cols], others, other_radius, mask, self.config.reward.discomfort_distance_m)
+        if self.layout.has_obstacles:
+            inside = inside_polygons(candidates, self.polygons.select(rows))
+            clearance = distance_to_obstacles(candidates, self.edges.select(rows), inside)
+            ok &= clearance > self.human_radius[rows, cols][:, None] + 0.1
+        found = ok.any(axis=1)
+        # A human with no valid candidate keeps its goal and tries again next step (bounded work).
+        first = np.argmax(ok, axis=1)
+        self.human_goal[rows[found], cols[found]] = candidates[found, first[found]]
+
+    # -------------------------------------------------------------------------------------- step
+    def step(self, actions: np.ndarray):
+        """Advances every episode by dt; returns (obs, reward, terminated, truncated, info)."""
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        config = self.config
+        dt = config.dt_s
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.num_envs, 2) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"actions: must be finite with shape ({self.num_envs}, 2), got shape {actions.shape}")
+        speed = np.linalg.norm(actions, axis=-1, keepdims=True)
+        v_max = config.robot.max_speed_mps
+        robot_velocity = np.where(speed > v_max, actions * (v_max / np.where(speed > 0, speed, 1.0)), actions)
+
+        human_velocity = self._crowd_velocities()
+        hands_velocity = patient_velocity(
+            config.patient, self.patient_state, self.rng, robot_velocity, self.patient_position, self.handle_position(), dt
+        )
+        acceleration = (robot_velocity - self.robot_velocity) / dt
+        jerk = np.linalg.norm(acceleration - self.previous_acceleration, axis=-1) / dt
+        self.jerk_sum += np.where(self.steps >= 1, jerk, 0.0)
+        self.previous_acceleration = acceleration
+        self.robot_velocity = robot_velocity
+        self.robot_position = self.robot_position + dt * robot_velocity
+        self.patient_velocity = hands_velocity
+        self.patient_position = self.patient_position + dt * hands_velocity
+        self.human_velocity = human_velocity
+        self.human_position = self.human_position + dt * human_velocity
+        self.steps += 1
+        self.path_length += np.linalg.norm(robot_velocity, axis=-1) * dt
+
+        d = self.distances()
+        tolerance = config.robot.goal_tolerance_m
+        reward = paper_reward(config.reward, d["d_min"], d["d_pr"], d["d_o"], d["d_goal"], self.previous_goal_distance, tolerance)
+        outcome = episode_outcome(config.reward, d["d_min"], d["d_pr"], d["d_o"], d["d_goal"], tolerance, self.steps, config.max_steps)
+        self.previous_goal_distance = d["d_goal"]
+        self.min_human_distance = np.minimum(self.min_human_distance, d["d_min"])
+        self.intimate_steps += d["d_min"] < INTIMATE_DISTANCE_M
+        self._update_human_goals()
+
+        all_rows = np.arange(self.num_envs)
+        obs = self._observe(all_rows, reset=False)
+        ended = outcome != RUNNING
+        info = {"outcome": outcome, "episode_id": self.episode_id.copy()}
+        if ended.any():
+            rows = np.flatnonzero(ended)
+            steps = self.steps.astype(float)
+            info.update(
+                steps=self.steps.copy(),
+                nav_time_s=steps * dt,
+                path_length_m=self.path_length.copy(),
+                min_human_distance_m=self.min_human_distance.copy(),
+                intimate_share=self.intimate_steps / np.maximum(steps, 1.0),
+                mean_jerk_mps3=self.jerk_sum / np.maximum(steps - 1.0, 1.0),
+                final_obs={key: value.copy() for key, value in obs.items()},
+                _final_obs=ended.copy(),
+            )
+            self._reset_rows(rows)
+            fresh = self._observe(rows, reset=True)
+            for key in obs:
+                obs[key][rows] = fresh[key]
+        terminated = ended & (outcome != OUTCOME_NAMES.index("timeout"))
+        truncated = ended & ~terminated
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------------------- observation
+    def visible(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), N): present humans inside the robot's field of view."""
+        obs_config = self.config.observation
+        if obs_config.fov_center == "heading":
+            centre = self.robot_heading[rows]
+        else:
+            # DS-RNN: a holonomic robot looks along its velocity (atan2(0, 0) = 0 when standing).
+            v = self.robot_velocity[rows]
+            centre = np.arctan2(v[:, 1], v[:, 0])
+        offset = self.human_position[rows] - self.robot_position[rows, None]
+        axis = np.stack([np.cos(centre), np.sin(centre)], axis=-1)[:, None]
+        norm = np.linalg.norm(offset, axis=-1)
+        cos_angle = np.sum(offset * axis, axis=-1) / np.where(norm > 0, norm, 1.0)
+        inside = np.arccos(np.clip(cos_angle, -1.0, 1.0)) <= np.radians(obs_config.fov_deg) / 2
+        return inside & self.human_present[rows]
+
+    def _observe(self, rows: np.ndarray, reset: bool) -> dict[str, np.ndarray]:
+        config = self.config
+        obs_config = config.observation
+        visible = self.visible(rows)
+        seen = self.last_seen[rows]
+        if not reset:
+            # DS-RNN's belief for humans out of view: straight on at the last observed velocity.
+            seen[..., :2] += config.dt_s * seen[..., 2:]
+        truth = np.concatenate([self.human_position[rows], self.human_velocity[rows]], axis=-1)
+        seen = np.where(visible[..., None], truth, seen)
+        self.last_seen[rows] = seen
+        position, velocity = self.robot_position[rows], self.robot_velocity[rows]
+        m = len(rows)
+        robot_node = np.concatenate(
+            [
+                position,
+                velocity,
+                self.robot_goal[rows],
+                np.full((m, 1), config.robot.max_speed_mps),
+                self.robot_heading[rows, None],
+                np.full((m, 1), config.robot.radius_m),
+            ],
+            axis=1,
+        )
+        noise = self.rng.normal(0.0, obs_config.patient_velocity_noise_mps, (m, 2))
+        obs = {
+            "robot_node": robot_node.astype(np.float32),
+            "robot_temporal_edge": np.concatenate([position, velocity], axis=1).astype(np.float32),
+            "spatial_edges": (seen[..., :2] - position[:, None]).astype(np.float32),
+            "visible_mask": visible,
+            "patient_velocity": (self.patient_velocity[rows] + noise).astype(np.float32),
+        }
+        if obs_config.lidar:
+            obs["lidar"] = self._lidar(rows).astype(np.float32)
+        return obs
+
+    def _lidar(self, rows: np.ndarray) -> np.ndarray:
+        from conav_drake.perception.raycast import cast_rays
+
+        obs_config = self.config.observation
+        heading = self.robot_heading[rows]
+        origin = self.robot_position[rows] + rotate(heading, np.array(FRONT_LIDAR_XY_YAW[:2]))
+        angles = np.linspace(-LIDAR_FOV_RAD / 2, LIDAR_FOV_RAD / 2, obs_config.lidar_beams)
+        circles = np.concatenate([self.human_position[rows], self.human_radius[rows, :, None]], axis=-1)
+        segments, segment_mask = segments_for_raycast(self.edges)
+        return cast_rays(
+            origin,
+            heading + FRONT_LIDAR_XY_YAW[2],
+            angles,
+            circles=circles,
+            circle_mask=self.human_present[rows],
+            segments=segments[rows],
+            segment_mask=segment_mask[rows],
+            max_range=obs_config.lidar_max_range_m,
+        )
+

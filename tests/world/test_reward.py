@@ -1,0 +1,51 @@
+"""Eq. 5/6 branch by branch, in the printed order, and the outcome classification."""
+
+import numpy as np
+import pytest
+
+from conav_drake.world.config import RewardConfig
+from conav_drake.world.reward import OUTCOME_NAMES, episode_outcome, paper_reward
+
+R = RewardConfig()
+INF = np.inf
+
+
+def _reward(d_min, d_pr=0.1, d_o=INF, d_goal=3.0, previous=3.5):
+    return float(paper_reward(R, np.array([d_min]), np.array([d_pr]), np.array([d_o]), np.array([d_goal]), np.array([previous]), 0.25)[0])
+
+
+@pytest.mark.parametrize(
+    "kwargs, expected",
+    [
+        (dict(d_min=-0.01, d_pr=0.5, d_o=0.0, d_goal=0.0), -20.0),  # collision wins over everything
+        (dict(d_min=1.0, d_pr=0.26, d_o=0.0), -20.0),  # contact loss
+        (dict(d_min=1.0, d_o=0.29), -20.0),  # static obstacle closer than 0.3 m (Eq. 6)
+        (dict(d_min=0.1, d_goal=0.1), 2.5 * (0.1 - 0.25)),  # discomfort before the goal, as printed
+        (dict(d_min=0.3, d_goal=0.2), 10.0),  # goal
+        (dict(d_min=0.3, d_goal=3.0, previous=3.5), 2 * 0.5),  # progress
+        (dict(d_min=0.0, d_goal=3.0, previous=3.0), 0.0),  # d_min = 0 is neither collision nor discomfort
+        (dict(d_min=1.0, d_pr=0.25), 2 * 0.5),  # exactly 0.25 m is still contact
+    ],
+)
+def test_reward_branches(kwargs, expected):
+    assert _reward(**kwargs) == pytest.approx(expected)
+
+
+def test_eq5_is_eq6_without_static_obstacles():
+    assert _reward(1.0, d_o=INF) == _reward(1.0, d_o=1e9)
+
+
+@pytest.mark.parametrize(
+    "d_min, d_pr, d_o, d_goal, steps, expected",
+    [
+        (-0.1, 0.5, 0.0, 0.0, 100, "collision_dynamic"),
+        (0.5, 0.3, 0.0, 0.0, 100, "contact_loss"),
+        (0.5, 0.1, 0.2, 0.0, 100, "collision_static"),
+        (0.1, 0.1, 1.0, 0.2, 100, "success"),
+        (0.5, 0.1, 1.0, 1.0, 100, "timeout"),
+        (0.5, 0.1, 1.0, 1.0, 99, "running"),
+    ],
+)
+def test_outcome_classification(d_min, d_pr, d_o, d_goal, steps, expected):
+    out = episode_outcome(R, *(np.array([v]) for v in (d_min, d_pr, d_o, d_goal)), 0.25, np.array([steps]), 100)
+    assert OUTCOME_NAMES[int(out[0])] == expected

@@ -1,0 +1,204 @@
+"""The batched world: seeding, placement, FOV masking, observation, configs, gymnasium API."""
+
+import argparse
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from conav_drake.config import ConfigError, from_dict, load_yaml
+from conav_drake.platform import HANDLE_IN_BASE
+from conav_drake.world.config import SCENARIO_DIR, ScenarioConfig, scenario_config
+from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
+from conav_drake.world.policies import make_policy
+from conav_drake.world.world import CoNavWorld
+
+
+def _run(config, batch, seed, steps, policy="straight"):
+    world = CoNavWorld(config, batch, seed=seed)
+    obs = world.reset()
+    controller = make_policy(policy, world)
+    trace = []
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = world.step(controller(obs))
+        trace.append((reward.copy(), info["outcome"].copy(), obs["spatial_edges"].copy()))
+    return trace
+
+
+@pytest.mark.parametrize("name", ["circle_crossing", "hospital_corridor"])
+def test_same_seed_is_bit_identical_and_other_seed_differs(name):
+    config = scenario_config(name, humans=5)
+    a, b, c = _run(config, 8, 3, 30), _run(config, 8, 3, 30), _run(config, 8, 4, 30)
+    assert all(np.array_equal(x, y) for s, t in zip(a, b) for x, y in zip(s, t))
+    assert not all(np.array_equal(s[0], t[0]) for s, t in zip(a, c))
+
+
+def test_reset_places_everyone_apart_and_patient_at_the_handle():
+    config = scenario_config("circle_crossing", humans=17)
+    world = CoNavWorld(config, 64, seed=0)
+    world.reset()
+    gap = np.linalg.norm(world.human_position[:, :, None] - world.human_position[:, None], axis=-1)
+    need = world.human_radius[:, :, None] + world.human_radius[:, None] + config.reward.discomfort_distance_m
+    off_diagonal = ~np.eye(17, dtype=bool)
+    assert np.all(gap[:, off_diagonal] >= need[:, off_diagonal])
+    robot_gap = np.linalg.norm(world.human_position - world.robot_position[:, None], axis=-1)
+    assert np.all(robot_gap >= world.human_radius + config.robot.radius_m + config.reward.discomfort_distance_m)
+    assert np.all(np.linalg.norm(world.robot_goal - world.robot_position, axis=-1) >= 6.0)
+    np.testing.assert_allclose(world.patient_position, world.handle_position())
+    # The handle is behind the robot, opposite its heading (towards the goal).
+    heading = np.stack([np.cos(world.robot_heading), np.sin(world.robot_heading)], -1)
+    np.testing.assert_allclose(np.sum((world.handle_position() - world.robot_position) * heading, -1), HANDLE_IN_BASE[0])
+
+
+def test_placement_is_bounded_and_reports_impossible_density():
+    # 50 humans with mirrored goals cannot fit a 6 m circle (DS-RNN would loop forever).
+    with pytest.raises(ConfigError, match="density is too high"):
+        CoNavWorld(dataclasses.replace(scenario_config("circle_crossing", humans=50), placement_restarts=3), 2, seed=0).reset()
+    # On a larger circle 50 humans fit.
+    roomy = from_dict(ScenarioConfig, {"humans": 50, "circle_crossing": {"circle_radius_m": 25.0}})
+    world = CoNavWorld(roomy, 4, seed=0)
+    world.reset()
+    assert world.human_present.all()
+
+
+def test_hospital_corridor_counts_obstacles_and_free_start():
+    config = scenario_config("hospital_corridor")
+    world = CoNavWorld(config, 32, seed=1)
+    world.reset()
+    counts = world.human_present.sum(axis=1)
+    assert counts.min() >= 2 and counts.max() <= 7
+    d = world.distances()
+    assert np.all(d["d_o"] > config.reward.static_distance_m)
+    assert np.all(d["d_min"] > 0)
+
+
+def test_fov_masks_humans_outside_70_degrees():
+    config = scenario_config("circle_crossing", humans=2)
+    world = CoNavWorld(config, 1, seed=0)
+    world.reset()
+    world.robot_position[:] = 0.0
+    world.robot_heading[:] = 0.0
+    world.human_position[0] = [[3.0, 3.0 * np.tan(np.radians(34.0))], [3.0, 3.0 * np.tan(np.radians(36.0))]]
+    assert world.visible(np.array([0])).tolist() == [[True, False]]
+    world.robot_heading[:] = np.pi  # looking the other way
+    assert world.visible(np.array([0])).tolist() == [[False, False]]
+
+
+def test_unseen_humans_as_in_dsrnn():
+    config = scenario_config("circle_crossing", humans=1)
+    world = CoNavWorld(config, 1, seed=0)
+    world.reset()
+    world.robot_position[:] = 0.0
+    world.robot_heading[:] = 0.0
+    world.human_position[0, 0] = [-3.0, 0.0]  # behind: never seen
+    world.human_velocity[0, 0] = [0.5, 0.0]
+    world.last_seen[:] = [15.0, 15.0, 0.0, 0.0]
+    obs = world._observe(np.array([0]), reset=False)
+    np.testing.assert_allclose(obs["spatial_edges"][0, 0], [15.0, 15.0])
+    world.human_position[0, 0] = [3.0, 0.0]  # in view: seen exactly
+    world._observe(np.array([0]), reset=False)
+    world.human_position[0, 0] = [-3.0, 0.0]  # out of view again: extrapolated at the last velocity
+    obs = world._observe(np.array([0]), reset=False)
+    np.testing.assert_allclose(obs["spatial_edges"][0, 0], [3.0 + 0.25 * 0.5, 0.0], atol=1e-6)
+
+
+def test_observation_layout_and_lidar():
+    config = from_dict(ScenarioConfig, {"kind": "hospital_corridor", "humans": 4, "observation": {"lidar": True, "lidar_beams": 37}})
+    env = CoNavVectorEnv(config, 3, seed=0)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    node = obs["robot_node"]
+    world = env.world
+    np.testing.assert_allclose(node[:, 0:2], world.robot_position, atol=1e-5)
+    np.testing.assert_allclose(node[:, 4:6], world.robot_goal, atol=1e-5)
+    assert np.all(node[:, 6] == 1.0) and np.allclose(node[:, 8], config.robot.radius_m)
+    assert obs["lidar"].shape == (3, 37)
+    # The corridor is 3 m wide: some beam hits a wall within its half width plus the lidar offset.
+    assert np.all(obs["lidar"].min(axis=1) < 2.0)
+
+
+def test_gymnasium_env_checker_and_vector_autoreset():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(CoNavEnv(scenario_config("circle_crossing", humans=3)), skip_render_check=True)
+    env = CoNavVectorEnv(scenario_config("circle_crossing", humans=3), 4, seed=0)
+    obs, _ = env.reset(seed=0)
+    ended_any = False
+    for _ in range(120):
+        obs, reward, terminated, truncated, info = env.step(np.tile([[1.0, 0.0]], (4, 1)))
+        assert env.observation_space.contains(obs)
+        if np.any(terminated | truncated):
+            ended_any = True
+            assert "final_obs" in info and np.all(info["_final_obs"] == (terminated | truncated))
+    assert ended_any
+
+
+def test_actions_are_capped_and_checked():
+    # No humans and a lenient contact distance, so the first step ends no episode.
+    config = from_dict(ScenarioConfig, {"humans": 0, "reward": {"contact_distance_m": 10.0}})
+    world = CoNavWorld(config, 2, seed=0)
+    world.reset()
+    world.step(np.array([[3.0, 4.0], [0.3, 0.0]]))
+    np.testing.assert_allclose(np.linalg.norm(world.robot_velocity, axis=1), [1.0, 0.3])
+    with pytest.raises(ValueError, match="actions"):
+        world.step(np.array([[np.nan, 0.0], [0.0, 0.0]]))
+
+
+def test_config_errors_name_the_field(tmp_path):
+    with pytest.raises(ConfigError, match="humans"):
+        from_dict(ScenarioConfig, {"humans": -1})
+    with pytest.raises(ConfigError, match="crowd.model"):
+        from_dict(ScenarioConfig, {"crowd": {"model": "boids"}})
+    with pytest.raises(ConfigError, match="free_form"):
+        from_dict(ScenarioConfig, {"kind": "free_form"})
+    with pytest.raises(ConfigError, match="scenario"):
+        scenario_config("mall")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("kind: circle_crossing\nrobot: {radius_m: 9}\n")
+    with pytest.raises(ConfigError, match="robot.radius_m"):
+        scenario_config(str(bad))
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIO_DIR.glob("*.yaml")))
+def test_shipped_scenarios_load_and_run(path):
+    config = load_yaml(ScenarioConfig, path)
+    world = CoNavWorld(config, 2, seed=0)
+    obs = world.reset()
+    policy = make_policy("orca", world)
+    for _ in range(5):
+        obs, *_ = world.step(policy(obs))
+
+
+def test_social_force_crowd_in_the_world():
+    config = from_dict(ScenarioConfig, {"kind": "hospital_corridor", "humans": 5, "crowd": {"model": "social_force", "react_to_robot": True}})
+    trace = _run(config, 4, 0, 20)
+    assert all(np.all(np.isfinite(r)) for r, _, _ in trace)
+
+
+def _evaluate(tmp_path, name, *extra):
+    from conav_drake.commands import evaluate
+
+    parser = argparse.ArgumentParser()
+    evaluate.add_parser(parser.add_subparsers(dest="command"))
+    out = tmp_path / f"{name}.json"
+    args = parser.parse_args(["evaluate", "--engine", "fast", "--json", str(out), *extra])
+    assert args.func(args) == 0
+    return out.read_text()
+
+
+def test_evaluate_command_json_and_reproducibility(tmp_path, capsys):
+    argv = ["--policy", "straight", "--scenario", "circle_crossing", "--humans", "5", "--episodes", "40", "--seed", "7", "--batch", "16"]
+    first, second = _evaluate(tmp_path, "a", *argv), _evaluate(tmp_path, "b", *argv)
+    assert first == second
+    summary = json.loads(first)
+    assert summary["episodes"] == 40
+    rates = [summary["metrics"][k] for k in ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")]
+    assert sum(rates) == pytest.approx(1.0)
+    assert "nav_time_s" in summary["metrics"]
+    assert "Success rate (%)" in capsys.readouterr().out
+
+
+def test_evaluate_rejects_unknown_policy(tmp_path):
+    with pytest.raises(ConfigError, match="policy"):
+        _evaluate(tmp_path, "c", "--policy", "teleport", "--scenario", "circle_crossing", "--episodes", "2")
