@@ -53,7 +53,9 @@ class NetworkConfig:
     lidar_beams: int = 72  # V2's RNN_s input: the front scan pooled to this many sectors
     robot_node_size: int = 9
     robot_temporal_edge_size: int = 4
-    initial_log_std: float = -0.5
+    # Exploration std exp(-1.5) = 0.22 m/s: larger noise breaks contact within a step or two
+    # (measured: std 0.4 loses contact in 99 % of episodes even when the mean heads to the goal).
+    initial_log_std: float = -1.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -94,7 +96,7 @@ class _EdgeRnn(nn.Module):
     def forward(self, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
         shape = x.shape[:-1]
         out = self.rnn(self.embed(x.reshape(-1, x.shape[-1])), h.reshape(-1, h.shape[-1]))
-        return out.reshape(*shape, -1)
+        return out.reshape(*shape, self.rnn.hidden_size)
 
 
 @dataclasses.dataclass

@@ -1,0 +1,95 @@
+"""`conav train`: PPO training of a co-navigation policy on the fast world."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform as host
+from pathlib import Path
+
+from conav_drake.config import ConfigError
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "train",
+        help="train a V1/V2/DS-RNN policy with PPO on the fast world",
+        description=(
+            "Trains with recurrent PPO. Writes DIR/log.csv (one row per update: return, outcome "
+            "rates, losses, entropy, fps), DIR/policy.safetensors and DIR/trainer_state.pt every "
+            "--checkpoint-minutes and at the end; --resume continues from DIR's last checkpoint."
+        ),
+    )
+    parser.add_argument("--model", choices=("v1", "v2", "dsrnn"), required=True)
+    parser.add_argument("--scenario", default="circle_crossing", help="circle_crossing, hospital_corridor or a YAML file")
+    parser.add_argument("--humans", type=int, help="humans per episode (the most, with --humans-min)")
+    parser.add_argument("--humans-min", type=int, help="draw the count per episode from U{min..humans}")
+    parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")
+    parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--num-envs", type=int, default=16)
+    parser.add_argument("--learning-rate", type=float, default=3e-4)
+    parser.add_argument("--epochs", type=int, default=5, help="PPO epochs per update")
+    parser.add_argument("--checkpoint-minutes", type=float, default=5.0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def training_scenario(args):
+    from conav_drake.world.config import scenario_config
+
+    scenario = scenario_config(args.scenario, humans=args.humans)
+    if args.humans_min is not None:
+        if args.humans is None:
+            raise ConfigError("--humans-min needs --humans (the largest count)")
+        scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
+    if args.patient_model:
+        scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient_model))
+    if args.model == "v2" and not scenario.observation.lidar:
+        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+    return dataclasses.replace(scenario)  # re-run validation of the combined config
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from conav_drake.config import to_dict
+    from conav_drake.policy.network import parameter_breakdown
+    from conav_drake.policy.ppo import PPOConfig, PPOTrainer, make_network_for
+    from conav_drake.world.envs import CoNavVectorEnv
+
+    if args.steps <= 0:
+        raise ConfigError(f"--steps: must be > 0, got {args.steps}")
+    scenario = training_scenario(args)
+    config = PPOConfig(
+        num_envs=args.num_envs,
+        learning_rate=args.learning_rate,
+        update_epochs=args.epochs,
+        seed=args.seed,
+        torch_threads=args.threads,
+        checkpoint_every_s=60.0 * args.checkpoint_minutes,
+    )
+    torch.manual_seed(args.seed)
+    env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
+    network = make_network_for(env, args.model)
+    meta = {
+        "command": "conav train " + " ".join(
+            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+            if k not in ("func", "command", "resume", "no_progress") and v is not None
+        ),
+        "model": args.model,
+        "scenario": to_dict(scenario),
+        "machine": f"{host.machine()} {host.processor() or ''}".strip() + f", torch threads {args.threads}",
+    }
+    trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
+    if args.resume and trainer.resume():
+        print(f"resumed from {trainer.resume_path} at update {trainer.update}/{trainer.num_updates}")
+    elif (args.out / "trainer_state.pt").exists():
+        raise ConfigError(f"--out: {args.out} already holds a run; pass --resume to continue it or choose another directory")
+    print(f"{args.model}: {parameter_breakdown(network)['total']:,} trainable parameters")
+    trainer.train(progress=not args.no_progress)
+    print(f"wrote {trainer.policy_path} ({trainer.global_step:,} env steps, {trainer.wall_time_s / 60:.1f} min)")
+    return 0

@@ -1,0 +1,67 @@
+"""PPO on the fast world: exact resume, and learning on a tiny scenario."""
+
+import numpy as np
+import pytest
+import torch
+
+from conav_drake.policy.ppo import PPOConfig, PPOTrainer, make_network_for
+from conav_drake.world.config import scenario_config
+from conav_drake.world.envs import CoNavVectorEnv
+
+TINY = {"edge_embedding_size": 8, "edge_rnn_size": 16, "attention_size": 8, "node_embedding_size": 8,
+        "node_rnn_size": 16, "head_size": 16}
+
+
+def make_trainer(out_dir, total_steps, variant="v1", humans=3, seed=0, **ppo):
+    torch.manual_seed(seed)
+    scenario = scenario_config("circle_crossing", humans=humans)
+    config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, **ppo)
+    env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
+    network = make_network_for(env, variant, TINY)
+    return PPOTrainer(env, network, config, total_steps=total_steps, out_dir=out_dir)
+
+
+def test_resume_is_identical_to_an_uninterrupted_run(tmp_path):
+    straight = make_trainer(tmp_path / "a", total_steps=4 * 32)
+    straight.train(progress=False)
+
+    first = make_trainer(tmp_path / "b", total_steps=4 * 32)
+    first.train(progress=False, stop_after_updates=2)  # stop half way, as if killed after a checkpoint
+    resumed = make_trainer(tmp_path / "b", total_steps=4 * 32, seed=0)
+    assert resumed.resume()
+    assert resumed.update == 2
+    resumed.train(progress=False)
+
+    for (name, a), (_, b) in zip(straight.network.state_dict().items(), resumed.network.state_dict().items()):
+        assert torch.equal(a, b), name
+    log_a = (tmp_path / "a" / "log.csv").read_text().splitlines()
+    log_b = (tmp_path / "b" / "log.csv").read_text().splitlines()
+    assert len(log_a) == len(log_b) == 5  # header + 4 updates
+    # Same episodes and returns logged (wall times differ).
+    column = log_a[0].split(",").index("episode_return")
+    assert [r.split(",")[column] for r in log_a[1:]] == [r.split(",")[column] for r in log_b[1:]]
+
+
+def test_corrupt_trainer_state_is_a_clear_error(tmp_path):
+    trainer = make_trainer(tmp_path, total_steps=32)
+    trainer.train(progress=False)
+    trainer.resume_path.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="corrupt trainer state"):
+        make_trainer(tmp_path, total_steps=32).resume()
+
+
+def test_bad_ppo_config():
+    with pytest.raises(ValueError, match="num_minibatches"):
+        PPOConfig(num_envs=5, num_minibatches=2)
+    with pytest.raises(ValueError, match="num_envs: env has"):
+        env = CoNavVectorEnv(scenario_config("circle_crossing", humans=2), 3, seed=0)
+        PPOTrainer(env, make_network_for(env, "v1", TINY), PPOConfig(num_envs=4), 100, "/tmp/unused")
+
+
+def test_training_improves_return_on_a_tiny_scenario(tmp_path):
+    # No humans: the robot only has to learn to walk to the goal with the patient.
+    trainer = make_trainer(tmp_path, total_steps=60 * 32, variant="dsrnn", humans=0, learning_rate=3e-3)
+    rows = trainer.train(progress=False)
+    returns = np.array([r["episode_return"] for r in rows], dtype=float)
+    early, late = np.nanmean(returns[:15]), np.nanmean(returns[-15:])
+    assert late > early + 2.0, (early, late)
