@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 
@@ -20,5 +23,14 @@ def regular_polygon_normals(sides: int, vertex_angle: float = np.pi) -> np.ndarr
 
     Normal k points at vertex_angle + (2k + 1) pi / sides: vertices sit halfway between normals.
     """
-    angles = vertex_angle + np.pi * (2.0 * np.arange(sides) + 1.0) / sides
-    return np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    c, s = math.cos(vertex_angle), math.sin(vertex_angle)
+    base = _base_normals(sides)  # vertex at angle 0
+    return base @ np.array([[c, s], [-s, c]])
+
+
+@functools.lru_cache(maxsize=16)
+def _base_normals(sides: int) -> np.ndarray:
+    angles = np.pi * (2.0 * np.arange(sides) + 1.0) / sides
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    normals.setflags(write=False)
+    return normals

@@ -31,18 +31,23 @@ handle moves with the base's translation):
   lowered by each entry of the speed table that applies (default: Joosse et al., slow, 0.4 m/s,
   while a human is within 1.2 m edge distance).
 
-Only the speed rows are hard, so u = 0 with large enough slacks is always feasible: the QP always
-has a solution. The slack penalty is exact (linear): with weights above the rows' Lagrange
-multipliers (about 2|u - u_policy| per unit row, a few m/s) the soft optimum *is* the hard
-optimum whenever the hard problem is feasible; bench/control.py measures the error against an
-exact enumeration solver. Collisions weigh more than contact, so when both cannot hold, contact
-gives way first. Eight-sided polygons, the linear penalty and eps 1e-4 with polishing came out
-of measurements: 16 sides, quadratic slack weights of 1e6 or eps 1e-6 made ADMM take hundreds
-to thousands of iterations (docs/control.md).
+Each tick is solved in two stages, both OSQP problems set up once:
+1. The hard problem (the rows above without slacks). If OSQP solves it, that is the answer: the
+   hard optimum, with polishing (bench/control.py measures the error against an exact
+   enumeration solver).
+2. Only when OSQP reports the hard problem infeasible (or fails on it): the soft problem. Only the
+   speed rows are hard there, so u = 0 with large enough slacks is always feasible and the QP
+   always has a solution. The slack penalty is linear (exact) plus a small quadratic; collisions
+   weigh more than contact, so when both cannot hold, contact gives way first. The soft
+   problem alone is not enough: where the feasible set is a sliver between near-opposite rows,
+   the multipliers exceed any moderate slack weight and the soft optimum gives up a constraint
+   that could be kept (2 of 10,000 benchmark ticks), while huge weights make ADMM crawl.
+Eight-sided polygons, eps 3e-3 with polishing (and a second pass to refine_eps when polishing
+misses the active set) and no Ruiz scaling came out of measurements (docs/control.md).
 
-The problem is set up once with a fixed sparsity pattern (fixed numbers of human, obstacle,
-contact and speed rows; unused rows get l = -inf) and every tick is one in-place `update` of q,
-l and the matrix values, warm-started from the previous solution, with polishing.
+Both problems have fixed sparsity (fixed numbers of human, obstacle, contact and speed rows;
+unused rows get l = -inf) and every tick is an in-place `update` of q, l and the matrix
+values, warm-started from the previous tick's solution.
 
 Outcomes: "pass" (u_policy already satisfies every hard row: returned unchanged, no solve),
 "optimal" (solved, hard rows satisfied within feasibility_tolerance), "relaxed" (solved, but the
@@ -255,6 +260,15 @@ class SafetyFilter:
         self._solver = osqp.OSQP()
         self._solver.setup(P, self._q, A, self._lower, self._upper, verbose=False,
                            **dataclasses.asdict(c.osqp))
+        # The hard rows alone, without slacks (same row order; A's values are the first 2m of
+        # self._Ax), solved first. Solving the soft problem alone is not enough: a sliver between
+        # near-opposite rows can need multipliers above the slack weights, and the soft optimum
+        # then gives up a constraint that could be kept (measured: 2 of 10,000 ticks).
+        hard_A = sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2))
+        self._hard_solver = osqp.OSQP()
+        self._hard_solver.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
+                                np.full(m, _INF), verbose=False, **dataclasses.asdict(c.osqp))
+        self._hard_upper = np.full(m, _INF)
         # The values of A in CSC order: [u_x column, u_y column, slack ones]. self._a is a (2, m)
         # view of the first part and self._b of the constraint part of l, so writing constraint
         # rows writes the in-place update directly.
@@ -273,17 +287,21 @@ class SafetyFilter:
         gaps = distances - state.robot_radius - clearances
         # The nearest `count`, kept in input order so a row keeps its human from tick to tick
         # (OSQP warm-starts each row's dual from the previous tick).
-        nearest = np.sort(np.argpartition(gaps, count - 1)[:count]) if len(gaps) > count else slice(None)
-        near_distances = distances[nearest]
+        if len(gaps) > count:
+            nearest = np.sort(np.argpartition(gaps, count - 1)[:count])
+            offsets, distances, gaps = offsets[nearest], distances[nearest], gaps[nearest]
+            if velocities is not None:
+                velocities = velocities[nearest]
         # A centre on the robot's own gives no direction: any unit normal is a valid row.
-        safe = near_distances > 1e-9
-        normals = np.where(safe[:, None], offsets[nearest] / np.where(safe, near_distances, 1.0)[:, None],
-                           _DEGENERATE_NORMAL)
-        rows = slice(start, start + len(near_distances))
+        degenerate = distances < 1e-9
+        if degenerate.any():
+            offsets[degenerate], distances[degenerate] = _DEGENERATE_NORMAL, 1.0
+        normals = offsets / distances[:, None]
+        rows = slice(start, start + len(distances))
         self._a[:, rows] = normals.T
-        self._b[rows] = -self.config.collision_decay / self.config.dt_s * gaps[nearest]
+        self._b[rows] = -self.config.collision_decay / self.config.dt_s * gaps
         if velocities is not None:
-            self._b[rows] += np.einsum("ij,ij->i", normals, velocities[nearest])
+            self._b[rows] += np.einsum("ij,ij->i", normals, velocities)
         return float(np.min(gaps))
 
     def constraints(self, state: CoNavState, u_policy: np.ndarray) -> LinearConstraints:
@@ -343,47 +361,51 @@ class SafetyFilter:
         # Rows no u inside the speed disc can violate (b <= -cap |a|; the speed polygon lies in
         # that disc) are dropped from OSQP's copy: exact, and fewer near-redundant rows let ADMM
         # converge in fewer iterations.
-        soft = slice(0, self._num_collision + self.config.contact_polygon_sides)
+        soft = slice(0, self._num_collision + c.contact_polygon_sides)
         norms = np.sqrt(np.einsum("ij,ij->j", self._a[:, soft], self._a[:, soft]))
         self._b[soft] = np.where(self._b[soft] <= -rows.speed_cap_mps * norms, -_INF, self._b[soft])
-        solver = self._solver
-        solver.update(q=self._q, l=self._lower, u=self._upper, Ax=self._Ax)
+
+        # Stage 1: the hard rows alone. Feasible ticks end here, exactly on the hard optimum.
+        hard, solve_time, iterations = self._solve(
+            self._hard_solver, q=self._q[:2], l=self._b, u=self._hard_upper, Ax=self._Ax[: 2 * self._num_rows]
+        )
+        if hard.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
+            u = np.array(hard.x)
+            violation = rows.violation(u)
+            if np.all(np.isfinite(u)) and violation <= c.feasibility_tolerance:
+                return self._result(u, u_policy, "optimal", violation, rows, hard.info.status, iterations, solve_time)
+        # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
+        result, soft_time, soft_iterations = self._solve(
+            self._solver, q=self._q, l=self._lower, u=self._upper, Ax=self._Ax
+        )
+        solve_time += soft_time
+        iterations += soft_iterations
+        u = np.array(result.x[:2]) if result.x is not None else np.full(2, np.nan)
+        solved = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(u))
+        if not solved or c.on_infeasible == "brake":
+            return self._result(np.zeros(2), u_policy, "brake", None, rows, result.info.status, iterations, solve_time)
+        return self._result(u, u_policy, "relaxed", rows.violation(u), rows, result.info.status, iterations, solve_time)
+
+    def _solve(self, solver, **data):
+        """update + solve; a second pass to refine_eps when polishing missed the active set."""
+        solver.update(**data)
         result = solver.solve(raise_error=False)
         info = result.info
         solve_time = info.update_time + info.solve_time + info.polish_time
         iterations = info.iter
-        solved = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        if c.refine_eps is not None and solved and (
-            info.status_polish != 1 or rows.violation(result.x[:2]) > c.feasibility_tolerance
-        ):
-            # Polishing missed the active set, or the answer looks infeasible (which a loose
-            # tolerance can fake): continue the iterations to the tighter tolerance.
-            solver.update_settings(eps_abs=c.refine_eps, eps_rel=c.refine_eps)
+        eps = self.config.refine_eps
+        if eps is not None and info.status_val == osqp.SolverStatus.OSQP_SOLVED and info.status_polish != 1:
+            solver.update_settings(eps_abs=eps, eps_rel=eps)
             result = solver.solve(raise_error=False)
-            solver.update_settings(eps_abs=c.osqp.eps_abs, eps_rel=c.osqp.eps_rel)
-            info = result.info
-            solve_time += info.solve_time + info.polish_time
-            iterations += info.iter
-        u = np.array(result.x[:2]) if result.x is not None else np.full(2, np.nan)
-        if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.all(np.isfinite(u)):
-            return self._brake(u_policy, rows, info.status, iterations, solve_time)
-        violation = rows.violation(u)
-        if violation > c.feasibility_tolerance:
-            if c.on_infeasible == "brake":
-                return self._brake(u_policy, rows, info.status, iterations, solve_time)
-            outcome = "relaxed"
-        else:
-            outcome = "optimal"
+            solver.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
+            solve_time += result.info.solve_time + result.info.polish_time
+            iterations += result.info.iter
+        return result, solve_time, iterations
+
+    def _result(self, u, u_policy, outcome, violation, rows, status, iterations, solve_time) -> FilterResult:
         deviation = float(np.linalg.norm(u - u_policy))
         return FilterResult(
-            u, u_policy, deviation > c.intervention_tolerance_mps, deviation, outcome, violation,
-            rows.speed_cap_mps, info.status, iterations, solve_time,
+            u, u_policy, deviation > self.config.intervention_tolerance_mps, deviation, outcome,
+            rows.violation(u) if violation is None else violation, rows.speed_cap_mps, status, iterations, solve_time,
         )
 
-    def _brake(self, u_policy, rows: LinearConstraints, status: str, iterations: int, solve_time: float):
-        u = np.zeros(2)
-        deviation = float(np.linalg.norm(u_policy))
-        return FilterResult(
-            u, u_policy, deviation > self.config.intervention_tolerance_mps, deviation, "brake", rows.violation(u),
-            rows.speed_cap_mps, status, iterations, solve_time,
-        )

@@ -1,0 +1,105 @@
+"""Property tests (hypothesis) of the safety filter against the exact 2D solver."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+from conav_drake.control.exact_qp import solve_2d_qp
+from conav_drake.control.safety_filter import SafetyFilter
+from conav_drake.control.state import CoNavState, check_velocity
+
+# One filter for all examples, so the properties also hold across warm starts from unrelated problems.
+FILTER = SafetyFilter()
+PROPERTY_SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+coordinate = st.floats(-4.0, 4.0, allow_nan=False)
+speed = st.floats(-1.5, 1.5, allow_nan=False)
+point = st.tuples(coordinate, coordinate)
+
+
+@st.composite
+def scenes(draw):
+    count = draw(st.integers(0, 6))
+    humans = [draw(point) for _ in range(count)]
+    patient = None
+    heading = draw(st.floats(-np.pi, np.pi))
+    state = CoNavState(
+        robot_position=[0.0, 0.0],
+        robot_heading=heading,
+        robot_radius=draw(st.floats(0.3, 0.8)),
+        human_positions=np.array(humans).reshape(count, 2),
+        human_velocities=np.array([draw(st.tuples(speed, speed)) for _ in range(count)]).reshape(count, 2),
+        human_radii=np.array([draw(st.floats(0.2, 0.4)) for _ in range(count)]),
+        human_mask=np.array([draw(st.booleans()) for _ in range(count)], dtype=bool),
+        obstacle_points=np.array([draw(point) for _ in range(draw(st.integers(0, 3)))]).reshape(-1, 2),
+        obstacle_segments=np.array([[draw(point), draw(point)] for _ in range(draw(st.integers(0, 3)))]).reshape(-1, 2, 2),
+    )
+    if draw(st.booleans()):
+        offset = np.array(draw(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3))))
+        patient = state.handle_position() + offset
+        state = CoNavState(**{**state.__dict__, "patient_position": patient,
+                              "patient_velocity": np.array(draw(st.tuples(speed, speed)))})
+    u_policy = np.array(draw(st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0))))
+    return state, u_policy
+
+
+@PROPERTY_SETTINGS
+@given(scenes())
+def test_feasible_hard_constraints_are_met_within_1e4_and_infeasible_ones_are_flagged(scene):
+    state, u_policy = scene
+    result = FILTER.filter(state, u_policy)  # never raises on finite input
+    assert np.all(np.isfinite(result.u))
+    rows = FILTER.constraints(state, u_policy)
+    exact = solve_2d_qp(u_policy, rows.a, rows.b)
+    event(f"outcome {result.outcome}")
+    if exact.feasible:
+        assert result.outcome in ("pass", "optimal")
+        assert rows.violation(result.u) <= 1e-4
+        # Optimal too: no more than 1e-4 worse than the exact optimum.
+        assert np.sum((result.u - u_policy) ** 2) <= np.sum((exact.u - u_policy) ** 2) + 1e-4
+    else:
+        assert result.fallback and result.outcome in ("relaxed", "brake")
+    assert np.linalg.norm(result.u) <= rows.speed_cap_mps + 1e-4
+
+
+@PROPERTY_SETTINGS
+@given(scenes())
+def test_command_is_unchanged_when_no_constraint_is_active(scene):
+    state, u_policy = scene
+    rows = FILTER.constraints(state, u_policy)
+    result = FILTER.filter(state, u_policy)
+    if rows.violation(u_policy) == 0.0:
+        assert result.outcome == "pass" and not result.intervened
+        np.testing.assert_array_equal(result.u, u_policy)
+    else:
+        assert result.outcome != "pass"
+
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.sampled_from(["robot_position", "patient_velocity", "patient_position", "human_positions",
+                     "human_velocities", "obstacle_points", "u_policy"]),
+    st.sampled_from([np.nan, np.inf, -np.inf]),
+    st.integers(0, 1),
+)
+def test_non_finite_inputs_are_rejected_naming_the_field(field, bad, index):
+    fields = dict(robot_position=np.zeros(2), robot_heading=0.0, robot_radius=0.6,
+                  human_positions=np.ones((1, 2)), human_velocities=np.zeros((1, 2)), human_radii=[0.3],
+                  obstacle_points=np.ones((1, 2)), patient_position=np.zeros(2), patient_velocity=np.zeros(2))
+    u_policy = np.zeros(2)
+    if field == "u_policy":
+        u_policy[index] = bad
+        with pytest.raises(ValueError, match="u_policy"):
+            FILTER.filter(CoNavState(**fields), u_policy)
+        with pytest.raises(ValueError, match="u_policy"):
+            check_velocity("u_policy", u_policy)
+        return
+    value = np.array(fields[field], dtype=float)
+    value.reshape(-1)[index] = bad
+    fields[field] = value
+    with pytest.raises(ValueError, match=field):
+        CoNavState(**fields)
