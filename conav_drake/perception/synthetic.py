@@ -70,7 +70,7 @@ class SceneConfig:
     speed_wobble_mps: float = 0.1
     handle_jitter_m: float = 0.1  # slow wander of the pelvis about its nominal place in {R}
     max_other_people: int = 3
-    close_pass_probability: float = 0.3  # another person passes within 0.25-0.6 m of the patient
+    close_pass_probability: float = 0.3  # another person passes 0.4-0.7 m beside or behind the patient
     max_clutter_objects: int = 6  # chairs, walkers, beds, poles, bins, carts
     wall_probability: float = 0.7  # per side of the corridor
     corridor_half_width_min_m: float = 1.0
@@ -101,7 +101,7 @@ class Episodes:
     patient_velocity: np.ndarray  # (B, T, 2) pelvis velocity, world (the gait velocity truth)
     legs_world: np.ndarray  # (B, T, P, 2) leg centres; legs 0, 1 are the patient's
     leg_person: np.ndarray  # (P,) person index of each leg (0 = patient)
-    leg_exists: np.ndarray  # (B, P) the person is in this episode
+    leg_exists: np.ndarray  # (B, P) the person is in this episode (a leg may still be hidden at times)
     leg_radius: np.ndarray  # (B, P)
     leg_visible: np.ndarray  # (B, T, P) hit by >= min_visible_beams beams
     legs_lidar: np.ndarray  # (B, T, P, 2) leg centres in the rear lidar frame
@@ -255,8 +255,10 @@ def _other_people(config: SceneConfig, rng, batch: int, times, path, patient_hea
     for person in range(n):  # a few people, vectorised over episodes and time
         at = rng.integers(0, steps_t, batch)
         close = rng.random(batch) < config.close_pass_probability
-        distance = np.where(close, rng.uniform(0.25, 0.6, batch), rng.uniform(0.6, 2.5, batch))
-        bearing = rng.uniform(-np.pi, np.pi, batch)
+        distance = np.where(close, rng.uniform(0.4, 0.7, batch), rng.uniform(0.7, 2.5, batch))
+        # Close passes go beside or behind the patient, never between the patient and the robot.
+        bearing = np.where(close, patient_heading[rows, at] + rng.uniform(0.5 * np.pi, 1.5 * np.pi, batch),
+                           rng.uniform(-np.pi, np.pi, batch))
         meet = path[rows, at] + distance[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], -1)
         heading = rng.uniform(-np.pi, np.pi, batch)
         speed = rng.uniform(0.5, 1.4, batch)
@@ -307,9 +309,17 @@ def simulate_episodes(config: SceneConfig, batch: int, steps: int, seed: int) ->
     segment_mask = np.concatenate([wall_mask, box_segment_mask], 1)
 
     num_legs = legs_world.shape[2]
+    # Bodies do not overlap: a passer-by's leg inside the robot's footprint (plus a margin) or
+    # within a body radius of the patient's pelvis is where no leg can be; such legs are hidden.
+    legs_in_robot = transform_points(inverse_pose(robot_pose)[:, :, None, :], legs_world[..., None, :])[..., 0, :]
+    margin = 0.1
+    in_robot = ((np.abs(legs_in_robot[..., 0]) <= platform.BASE_LENGTH_M / 2 + margin)
+                & (np.abs(legs_in_robot[..., 1]) <= platform.BASE_WIDTH_M / 2 + margin))
+    near_patient = np.linalg.norm(legs_world - pelvis[:, :, None, :], axis=-1) < platform.PATIENT_BODY_RADIUS_M
+    leg_present = leg_exists[:, None, :] & ~((in_robot | near_patient) & (leg_person[None, None, :] > 0))
     leg_circles = np.concatenate([legs_world, np.broadcast_to(leg_radius[:, None, :, None], legs_world.shape[:3] + (1,))], -1)
     circles = np.concatenate([leg_circles, np.broadcast_to(clutter[:, None], (batch, steps) + clutter.shape[1:])], 2)
-    circle_mask = np.concatenate([np.broadcast_to(leg_exists[:, None], (batch, steps, num_legs)),
+    circle_mask = np.concatenate([leg_present,
                                   np.broadcast_to(clutter_mask[:, None], (batch, steps) + clutter_mask.shape[1:])], 2)
     flat = batch * steps
     hits = simulate_scans(
@@ -335,7 +345,7 @@ def simulate_episodes(config: SceneConfig, batch: int, steps: int, seed: int) ->
         leg_person=leg_person,
         leg_exists=leg_exists,
         leg_radius=leg_radius,
-        leg_visible=leg_visible & leg_exists[:, None, :],
+        leg_visible=leg_visible & leg_present,
         legs_lidar=legs_lidar,
         ranges=hits.ranges.reshape(batch, steps, -1).astype(np.float32),
     )
