@@ -53,16 +53,13 @@
     <visual name="wheel_rear_right_visual"><origin xyz="-0.319 -0.2755 0.0759" rpy="1.5708 0 0"/><geometry><cylinder radius="0.0759" length="0.08"/></geometry><material name="wheel_black"/></visual>
   </link>
 
-  <!-- Hokuyo UST-10LX scanners in the bumper slots; x of each frame is the centre beam. -->
-  <link name="front_laser">
-    <visual name="front_laser_visual"><origin xyz="0 0 0"/><geometry><cylinder radius="0.022" length="0.05"/></geometry><material name="lidar_blue"/></visual>
-  </link>
+  <!-- Hokuyo UST-10LX scanners in the bumper slots; x of each frame is the centre beam. Frames only:
+       a housing around the optical centre would blind a depth camera placed there for cross-checks. -->
+  <link name="front_laser"/>
   <joint name="front_laser_mount" type="fixed">
     <origin xyz="0.393 0 0.26" rpy="0 0 0"/><parent link="base_link"/><child link="front_laser"/>
   </joint>
-  <link name="rear_laser">
-    <visual name="rear_laser_visual"><origin xyz="0 0 0"/><geometry><cylinder radius="0.022" length="0.05"/></geometry><material name="lidar_blue"/></visual>
-  </link>
+  <link name="rear_laser"/>
   <joint name="rear_laser_mount" type="fixed">
     <origin xyz="-0.393 0 0.26" rpy="0 0 3.141592653589793"/><parent link="base_link"/><child link="rear_laser"/>
   </joint>

@@ -1,0 +1,100 @@
+"""PlanarLidar: a 2D scanner at a plant frame, scanning the scene's geometry at its height.
+
+Each period it slices the SceneGraph's proximity geometry at the lidar frame's height
+(`SceneSlicer`), casts the beams of its `LidarModel` with the shared ray caster and applies the
+model's error layer (noise, dropouts, mixed pixels). Ranges are held between scans (a real scanner
+publishes at a fixed rate), so downstream systems see a zero-order hold.
+
+Ports
+- input  `geometry_query`: SceneGraph's query object
+- input  `body_poses`: the plant's body poses (to place the lidar frame)
+- output `ranges` (K,): the last scan, metres, max range where nothing returned
+- output `lidar_pose` (3,): (x, y, yaw) of the lidar frame in the world at that scan
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import LeafSystem
+
+from conav_drake.perception.lidar import LidarModel
+from conav_drake.perception.raycast import cast_rays
+from conav_drake.systems.scene_slice import SceneSlicer, collision_geometries_of
+
+
+class PlanarLidar(LeafSystem):
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        scene_graph_inspector,
+        lidar_frame: Frame,
+        model: LidarModel | None = None,
+        period_s: float = 0.1,
+        seed: int = 0,
+        noisy: bool = True,
+        excluded_bodies=(),
+    ):
+        super().__init__()
+        if period_s <= 0:
+            raise ValueError(f"period_s: must be > 0, got {period_s}")
+        self._model = model or LidarModel()
+        self._angles = self._model.angles
+        self._noisy = noisy
+        self._body_index = lidar_frame.body().index()
+        self._X_BL = lidar_frame.GetFixedPoseInBodyFrame()
+        excluded = collision_geometries_of(plant, excluded_bodies)
+        self._slicer = SceneSlicer(scene_graph_inspector, excluded)
+        beams = len(self._angles)
+
+        self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._ranges = self.DeclareDiscreteState(np.full(beams, self._model.range_max_m))
+        self._pose = self.DeclareDiscreteState(3)
+        self._rng = self.DeclareAbstractState(AbstractValue.Make(np.random.default_rng(seed)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._scan)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._scan)  # ExecuteForcedEvents: scan now
+        self.DeclareStateOutputPort("ranges", self._ranges)
+        self.DeclareStateOutputPort("lidar_pose", self._pose)
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles (K,) in the lidar frame."""
+        return self._angles
+
+    @property
+    def model(self) -> LidarModel:
+        return self._model
+
+    def lidar_pose_in_world(self, context) -> RigidTransform:
+        body_poses = self.get_input_port(1).Eval(context)
+        return body_poses[int(self._body_index)] @ self._X_BL
+
+    def _scan(self, context, state) -> None:
+        query = self.get_input_port(0).Eval(context)
+        X_WL = self.lidar_pose_in_world(context)
+        origin = X_WL.translation()
+        x_axis = X_WL.rotation().col(0)
+        yaw = float(np.arctan2(x_axis[1], x_axis[0]))
+        section = self._slicer.slice(query, origin[2])
+        ranges = cast_rays(
+            origin[None, :2],
+            np.array([yaw]),
+            self._angles,
+            circles=section.circles[None],
+            segments=section.segments[None],
+            range_min=self._model.range_min_m,
+            max_range=self._model.range_max_m,
+        )[0]
+        if self._noisy:
+            rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
+            ranges = self._model.corrupt(ranges, rng)
+        state.get_mutable_discrete_state(self._ranges).SetFromVector(ranges)
+        state.get_mutable_discrete_state(self._pose).SetFromVector([origin[0], origin[1], yaw])
+
+
+__all__ = ["PlanarLidar"]

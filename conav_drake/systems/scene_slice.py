@@ -1,0 +1,104 @@
+"""The scene's proximity geometry cut by a horizontal plane: circles and segments for ray casting.
+
+A planar lidar only sees what crosses its scan plane. `SceneSlicer` reads the shapes once from the
+SceneGraph inspector and, given a QueryObject (current poses) and the plane's height, returns the
+cross-section in the primitives of `conav_drake.perception.raycast`:
+
+- Cylinder and Capsule (legs, people, table legs): a circle where the axis meets the plane, of the
+  radius at that height (a capsule's caps shrink it). A tilted axis (a swinging leg) cuts an
+  ellipse whose long axis is r / cos(tilt); we keep the circle of radius r, which is within 3 mm
+  for the gait's < 0.3 rad swing (checked against a rendered depth camera in the tests).
+- Sphere: a circle of radius sqrt(r^2 - dz^2).
+- Box with a vertical z axis (walls, beds, the robot's chassis): its rectangle as four segments.
+- HalfSpace (the floor) is parallel to the plane and ignored.
+Any other shape, or a box that is not upright, is reported with a clear error, never skipped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, GeometryId, HalfSpace, QueryObject, Role, SceneGraphInspector, Sphere
+
+_UPRIGHT_TOLERANCE = 1e-6
+
+
+def collision_geometries_of(plant, bodies) -> set[GeometryId]:
+    """The proximity geometry ids registered for `bodies` of `plant`."""
+    return {g for body in bodies for g in plant.GetCollisionGeometriesForBody(body)}
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaneSlice:
+    circles: np.ndarray  # (M, 3) x, y, r
+    segments: np.ndarray  # (S, 4) x1, y1, x2, y2
+
+
+class SceneSlicer:
+    """Cuts the proximity geometry of a SceneGraph (minus `excluded`) at a height."""
+
+    def __init__(self, inspector: SceneGraphInspector, excluded: set[GeometryId] | None = None):
+        excluded = excluded or set()
+        self._round: list[tuple[GeometryId, float, float, str]] = []  # id, radius, half length, kind
+        self._boxes: list[tuple[GeometryId, np.ndarray]] = []  # id, half extents
+        for geometry_id in inspector.GetAllGeometryIds(Role.kProximity):
+            if geometry_id in excluded:
+                continue
+            shape = inspector.GetShape(geometry_id)
+            name = inspector.GetName(geometry_id)
+            if isinstance(shape, Cylinder):
+                self._round.append((geometry_id, shape.radius(), shape.length() / 2, "cylinder"))
+            elif isinstance(shape, Capsule):
+                self._round.append((geometry_id, shape.radius(), shape.length() / 2, "capsule"))
+            elif isinstance(shape, Sphere):
+                self._round.append((geometry_id, shape.radius(), 0.0, "sphere"))
+            elif isinstance(shape, Box):
+                self._boxes.append((geometry_id, np.array([shape.width(), shape.depth(), shape.height()]) / 2))
+            elif isinstance(shape, HalfSpace):
+                continue
+            else:
+                raise ValueError(
+                    f"geometry {name!r}: a planar lidar can slice Cylinder, Capsule, Sphere, Box and "
+                    f"HalfSpace shapes, not {type(shape).__name__}"
+                )
+
+    def slice(self, query: QueryObject, height: float) -> PlaneSlice:
+        circles = []
+        for geometry_id, radius, half_length, kind in self._round:
+            pose = query.GetPoseInWorld(geometry_id)
+            centre = pose.translation()
+            axis = pose.rotation().col(2)
+            if kind == "sphere":
+                dz = height - centre[2]
+                if abs(dz) < radius:
+                    circles.append((centre[0], centre[1], math.sqrt(radius**2 - dz**2)))
+                continue
+            if abs(axis[2]) < 1e-9:
+                continue  # a lying cylinder is parallel to the plane: not a leg, not sliced
+            s = (height - centre[2]) / axis[2]  # where the axis meets the plane
+            point = centre + s * axis
+            if abs(s) <= half_length:
+                circles.append((point[0], point[1], radius))
+            elif kind == "capsule" and abs(s) < half_length + radius:
+                # In a cap: the section of the cap's sphere, measured along the axis.
+                beyond = abs(s) - half_length
+                circles.append((point[0], point[1], math.sqrt(max(radius**2 - beyond**2, 0.0))))
+        segments = []
+        for geometry_id, half in self._boxes:
+            pose = query.GetPoseInWorld(geometry_id)
+            rotation = pose.rotation().matrix()
+            centre = pose.translation()
+            if abs(height - centre[2]) >= half[2]:
+                continue
+            if abs(rotation[2, 2] - 1.0) > _UPRIGHT_TOLERANCE:
+                name = query.inspector().GetName(geometry_id)
+                raise ValueError(f"geometry {name!r}: only upright boxes can be sliced by a planar lidar")
+            corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * half[:2]
+            world = centre[:2] + corners @ rotation[:2, :2].T
+            segments.extend(np.hstack([world, np.roll(world, -1, axis=0)]))
+        return PlaneSlice(
+            circles=np.asarray(circles, dtype=float).reshape(-1, 3),
+            segments=np.asarray(segments, dtype=float).reshape(-1, 4),
+        )
