@@ -49,7 +49,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return (low, high)
 
 
 def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
@@ -82,6 +84,22 @@ def summarize(records: dict[str, np.ndarray]) -> dict:
         metrics[key], interval = mean_interval(records[key])
         ci[key] = list(interval)
     return {"metrics": metrics, "ci95": ci, "episodes": n}
+
+
+def to_json(summary: dict) -> str:
+    """The summary as strict JSON: undefined values (e.g. nav time without successes) become null."""
+    import json
+
+    def clean(value):
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v) for v in value]
+        return value
+
+    return json.dumps(clean(summary), indent=2, allow_nan=False) + "\n"
 
 
 _ROWS = (

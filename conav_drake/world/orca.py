@@ -58,51 +58,70 @@ def _violation(lines: _Lines, index: int, result: np.ndarray) -> np.ndarray:
     return cross(lines.direction[:, index], lines.point[:, index] - result)
 
 
-def _linear_program1(lines: _Lines, index: int, radius, opt_velocity, direction_opt: bool):
-    """Optimum on line `index` subject to lines < index and the speed circle: (feasible, result)."""
-    point_i, dir_i = lines.point[:, index], lines.direction[:, index]
-    dot = np.sum(point_i * dir_i, axis=-1)
-    discriminant = dot * dot + radius * radius - np.sum(point_i * point_i, axis=-1)
-    feasible = discriminant >= 0.0
-    root = np.sqrt(np.maximum(discriminant, 0.0))
-    t_left, t_right = -dot - root, -dot + root
-    if index > 0:
-        dir_j, point_j, valid_j = lines.direction[:, :index], lines.point[:, :index], lines.valid[:, :index]
-        denominator = cross(dir_i[:, None], dir_j)
-        numerator = cross(dir_j, point_i[:, None] - point_j)
-        parallel = np.abs(denominator) <= EPSILON
-        feasible &= ~np.any(valid_j & parallel & (numerator < 0.0), axis=1)
-        t = numerator / np.where(parallel, 1.0, denominator)
-        bounds_right = valid_j & ~parallel & (denominator >= 0.0)
-        bounds_left = valid_j & ~parallel & (denominator < 0.0)
-        t_right = np.minimum(t_right, np.where(bounds_right, t, np.inf).min(axis=1))
-        t_left = np.maximum(t_left, np.where(bounds_left, t, -np.inf).max(axis=1))
-        feasible &= t_left <= t_right
+def _initial_result(radius, opt_velocity, direction_opt: bool) -> np.ndarray:
+    """RVO2's starting point: opt * radius (direction) or opt clipped to the speed circle."""
     if direction_opt:
-        t = np.where(np.sum(opt_velocity * dir_i, axis=-1) > 0.0, t_right, t_left)
-    else:
-        t = np.clip(np.sum(dir_i * (opt_velocity - point_i), axis=-1), t_left, np.maximum(t_left, t_right))
-    return feasible, point_i + t[:, None] * dir_i
+        return opt_velocity * radius[:, None]
+    speed = np.linalg.norm(opt_velocity, axis=-1)
+    scale = np.where(speed > radius, radius / np.where(speed > 0.0, speed, 1.0), 1.0)
+    return opt_velocity * scale[:, None]
 
 
 def _linear_program2(lines: _Lines, radius, opt_velocity, direction_opt: bool):
-    """RVO2's linearProgram2: returns (result, index of the first infeasible line or L)."""
-    num_lines = lines.point.shape[1]
+    """The optimum RVO2's linearProgram2 finds, computed for all lines at once: (result, feasible).
+
+    RVO2 adds the lines one by one, re-solving on a line whenever the current result violates it.
+    Its result is the unique optimum of a convex problem (the closest point to opt_velocity, or
+    the farthest along it, within the speed circle and all half-planes). That optimum is either
+    the unconstrained start point or lies on one line i, where it is the 1D optimum on line i
+    subject to every other line: so solving the 1D problem on every line at once (an (R, L, L)
+    array operation instead of L sequential passes) and keeping the best feasible candidate gives
+    the same velocity. `feasible` is False where the lines admit no velocity (RVO2's failure).
+    """
+    px, py = lines.point[..., 0], lines.point[..., 1]
+    dx, dy = lines.direction[..., 0], lines.direction[..., 1]
+    valid = lines.valid
+    start = _initial_result(radius, opt_velocity, direction_opt)
+    sx, sy = start[:, 0:1], start[:, 1:2]
+    start_ok = ~np.any(valid & (dx * (py - sy) - dy * (px - sx) > 0.0), axis=1)
+    if px.shape[1] == 0 or start_ok.all():
+        return start, start_ok
+    # Only rows whose start point violates a line need the line candidates.
+    rows = np.flatnonzero(~start_ok)
+    px, py, dx, dy, valid = px[rows], py[rows], dx[rows], dy[rows], valid[rows]
+    # 1D problem on each line i: the chord inside the speed circle ...
+    dot = px * dx + py * dy
+    discriminant = dot * dot + (radius[rows] ** 2)[:, None] - (px * px + py * py)
+    feasible = valid & (discriminant >= 0.0)
+    root = np.sqrt(np.maximum(discriminant, 0.0))
+    t_left, t_right = -dot - root, -dot + root
+    # ... cut by every other line j: det(d_i, d_j) t >= det(d_j, p_i - p_j) bounds t on one side.
+    di_x, di_y, pi_x, pi_y = dx[:, :, None], dy[:, :, None], px[:, :, None], py[:, :, None]
+    dj_x, dj_y, pj_x, pj_y = dx[:, None, :], dy[:, None, :], px[:, None, :], py[:, None, :]
+    denominator = di_x * dj_y - di_y * dj_x  # (r, i, j)
+    numerator = dj_x * (pi_y - pj_y) - dj_y * (pi_x - pj_x)
+    other = valid[:, None, :] & ~np.eye(px.shape[1], dtype=bool)
+    parallel = np.abs(denominator) <= EPSILON
+    feasible &= ~np.any(other & parallel & (numerator < 0.0), axis=2)
+    t = numerator / np.where(parallel, 1.0, denominator)
+    bounding = other & ~parallel
+    t_right = np.minimum(t_right, np.where(bounding & (denominator >= 0.0), t, np.inf).min(axis=2))
+    t_left = np.maximum(t_left, np.where(bounding & (denominator < 0.0), t, -np.inf).max(axis=2))
+    feasible &= t_left <= t_right
+    ox, oy = opt_velocity[rows, 0:1], opt_velocity[rows, 1:2]
     if direction_opt:
-        result = opt_velocity * radius[:, None]
+        t_best = np.where(ox * dx + oy * dy > 0.0, t_right, t_left)
     else:
-        speed = np.linalg.norm(opt_velocity, axis=-1)
-        scale = np.where(speed > radius, radius / np.where(speed > 0.0, speed, 1.0), 1.0)
-        result = opt_velocity * scale[:, None]
-    fail = np.full(result.shape[0], num_lines)
-    for i in range(num_lines):
-        active = lines.valid[:, i] & (fail == num_lines) & (_violation(lines, i, result) > 0.0)
-        if not active.any():
-            continue
-        feasible, candidate = _linear_program1(lines, i, radius, opt_velocity, direction_opt)
-        result = np.where((active & feasible)[:, None], candidate, result)
-        fail = np.where(active & ~feasible, i, fail)
-    return result, fail
+        t_best = np.clip(dx * (ox - px) + dy * (oy - py), t_left, np.maximum(t_left, t_right))
+    cx, cy = px + t_best * dx, py + t_best * dy
+    score = -(cx * ox + cy * oy) if direction_opt else (cx - ox) ** 2 + (cy - oy) ** 2
+    best = np.argmin(np.where(feasible, score, np.inf), axis=1)
+    pick = np.arange(len(rows))
+    any_line = feasible.any(axis=1)
+    result, ok = start.copy(), start_ok.copy()
+    result[rows[any_line]] = np.stack([cx[pick, best], cy[pick, best]], axis=-1)[any_line]
+    ok[rows] = any_line
+    return result, ok
 
 
 def _linear_program3(lines: _Lines, num_obstacle_slots: int, begin, radius, result):
@@ -115,30 +134,29 @@ def _linear_program3(lines: _Lines, num_obstacle_slots: int, begin, radius, resu
     res, start, rad = result[rows].copy(), begin[rows], radius[rows]
     distance = np.zeros(len(rows))
     for i in range(int(start.min()), lines.point.shape[1]):
-        active = sub.valid[:, i] & (i >= start) & (_violation(sub, i, res) > distance)
-        if not active.any():
+        active = np.flatnonzero(sub.valid[:, i] & (i >= start) & (_violation(sub, i, res) > distance))
+        if len(active) == 0:
             continue
-        point_i, dir_i = sub.point[:, i], sub.direction[:, i]
+        points, directions, valid = sub.point[active], sub.direction[active], sub.valid[active]
+        point_i, dir_i = points[:, i], directions[:, i]
         # Projected lines: the obstacle lines, then the bisectors between line i and each agent line j < i.
-        dir_j, point_j = sub.direction[:, num_obstacle_slots:i], sub.point[:, num_obstacle_slots:i]
+        dir_j, point_j = directions[:, num_obstacle_slots:i], points[:, num_obstacle_slots:i]
         determinant = cross(dir_i[:, None], dir_j)
         parallel = np.abs(determinant) <= EPSILON
         same_way = parallel & (np.sum(dir_i[:, None] * dir_j, axis=-1) > 0.0)
-        crossing = point_i[:, None] + (cross(dir_j, point_i[:, None] - point_j) / np.where(parallel, 1.0, determinant))[
-            ..., None
-        ] * dir_i[:, None]
+        along = cross(dir_j, point_i[:, None] - point_j) / np.where(parallel, 1.0, determinant)
+        crossing = point_i[:, None] + along[..., None] * dir_i[:, None]
         projected_point = np.where(parallel[..., None], 0.5 * (point_i[:, None] + point_j), crossing)
         projected = _Lines(
-            np.concatenate([sub.point[:, :num_obstacle_slots], projected_point], axis=1),
-            np.concatenate([sub.direction[:, :num_obstacle_slots], normalized(dir_j - dir_i[:, None])], axis=1),
-            np.concatenate([sub.valid[:, :num_obstacle_slots], sub.valid[:, num_obstacle_slots:i] & ~same_way], axis=1),
+            np.concatenate([points[:, :num_obstacle_slots], projected_point], axis=1),
+            np.concatenate([directions[:, :num_obstacle_slots], normalized(dir_j - dir_i[:, None])], axis=1),
+            np.concatenate([valid[:, :num_obstacle_slots], valid[:, num_obstacle_slots:i] & ~same_way], axis=1),
         )
         perpendicular = np.stack([-dir_i[:, 1], dir_i[:, 0]], axis=-1)
-        candidate, fail = _linear_program2(projected, rad, perpendicular, direction_opt=True)
+        candidate, feasible = _linear_program2(projected, rad[active], perpendicular, direction_opt=True)
         # A failure here is floating-point noise (RVO2's comment): keep the previous result.
-        accept = active & (fail == projected.point.shape[1])
-        res = np.where(accept[:, None], candidate, res)
-        distance = np.where(active, cross(dir_i, point_i - res), distance)
+        res[active[feasible]] = candidate[feasible]
+        distance[active] = cross(dir_i, point_i - res[active])
     out = result.copy()
     out[rows] = res
     return out
@@ -369,7 +387,10 @@ def orca_velocities(
             np.concatenate([obstacle.direction, agent.direction], axis=1),
             np.concatenate([obstacle.valid, agent.valid], axis=1),
         )
-    result, fail = _linear_program2(lines, speed, pref, direction_opt=False)
-    if np.any(fail < lines.point.shape[1]):
-        result = _linear_program3(lines, num_obstacle_slots, fail, speed, result)
+    result, feasible = _linear_program2(lines, speed, pref, direction_opt=False)
+    if not feasible.all():
+        # RVO2 enters linearProgram3 at its first failing line with the partial result; the
+        # minimax optimum it converges to is the same when started from the first line.
+        begin = np.where(feasible, lines.point.shape[1], 0)
+        result = _linear_program3(lines, num_obstacle_slots, begin, speed, result)
     return result.reshape(batch, agents, 2)

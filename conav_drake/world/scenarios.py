@@ -281,9 +281,11 @@ def valid_candidates(
 
     candidates (n, k, 2), radius (n,), others (n, M, 2), other_radius (n, M), other_mask (n, M).
     """
-    gap = np.linalg.norm(candidates[:, :, None] - others[:, None], axis=-1)
-    need = radius[:, None, None] + other_radius[:, None] + discomfort
-    return ~np.any((gap < need) & other_mask[:, None], axis=-1)
+    # Squared distances by components: this runs on (n, k, M) arrays with k up to thousands.
+    dx = candidates[:, :, None, 0] - others[:, None, :, 0]
+    dy = candidates[:, :, None, 1] - others[:, None, :, 1]
+    need = np.where(other_mask, radius[:, None] + other_radius + discomfort, -1.0)[:, None, :]
+    return ~np.any(dx * dx + dy * dy < need * np.abs(need), axis=-1)
 
 
 def place_humans(
@@ -314,10 +316,12 @@ def place_humans(
     rows_all = np.arange(n)
     for i in range(count):
         todo = rows_all[present[:, i] & ~jammed]
-        for _ in range(config.placement_rounds):
-            if len(todo) == 0:
+        # One round of candidates first; where none fits, all remaining rounds in one draw
+        # (the same candidates as drawing them round by round, at two numpy passes).
+        for batch in (k, k * (config.placement_rounds - 1)):
+            if len(todo) == 0 or batch == 0:
                 break
-            cand_start, cand_goal = layout.human_candidates(rng, speed[todo, i], k)
+            cand_start, cand_goal = layout.human_candidates(rng, speed[todo, i], batch)
             ok = valid_candidates(cand_start, radius[todo, i], others[todo], other_radius[todo], other_mask[todo], discomfort)
             if layout.has_obstacles:
                 need = radius[todo, i][:, None] + _OBSTACLE_CLEARANCE_M
