@@ -25,7 +25,7 @@ import numpy as np
 from conav_drake.config import ConfigError
 from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE, LIDAR_FOV_RAD, PATIENT_BODY_RADIUS_M, PATIENT_REACH_M
 from conav_drake.world.config import ScenarioConfig
-from conav_drake.world.geometry import Polygons, distance_to_obstacles, edges_of, inside_polygons, segments_for_raycast
+from conav_drake.world.geometry import Edges, Polygons, distance_to_obstacles, edges_of, inside_polygons, segments_for_raycast
 from conav_drake.world.observation import observation_spaces
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
@@ -44,6 +44,34 @@ def rotate(heading: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """R(heading) @ xy for a batch of headings (B,) and one or a batch of vectors."""
     c, s = np.cos(heading), np.sin(heading)
     return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
+
+
+def reward_distances(
+    robot_position: np.ndarray,
+    robot_radius: float,
+    human_position: np.ndarray,
+    human_radius: np.ndarray,
+    human_present: np.ndarray,
+    handle: np.ndarray,
+    hands: np.ndarray,
+    goal: np.ndarray,
+    obstacles: tuple[Polygons, Edges] | None,
+) -> dict[str, np.ndarray]:
+    """The reward's distances (B,): d_min, d_pr, d_o, d_goal (see conav_drake.world.reward).
+
+    Shared by the fast world and the Drake diagram's episode monitor, so both score alike.
+    """
+    gaps = np.linalg.norm(human_position - robot_position[:, None], axis=-1) - human_radius - robot_radius
+    d_min = np.where(human_present, gaps, np.inf).min(axis=1, initial=np.inf)
+    d_pr = np.linalg.norm(handle - hands, axis=-1)
+    if obstacles is None:
+        d_o = np.full(len(robot_position), np.inf)
+    else:
+        polygons, edges = obstacles
+        centre = robot_position[:, None]
+        d_o = distance_to_obstacles(centre, edges, inside_polygons(centre, polygons))[:, 0] - robot_radius
+    d_goal = np.linalg.norm(goal - robot_position, axis=-1)
+    return {"d_min": d_min, "d_pr": d_pr, "d_o": d_o, "d_goal": d_goal}
 
 
 class CoNavWorld:
@@ -165,22 +193,20 @@ class CoNavWorld:
 
     def distances(self) -> dict[str, np.ndarray]:
         """The reward's distances (B,) for the current state: d_min, d_pr, d_o, d_goal."""
-        robot_radius = self.config.robot.radius_m
-        gaps = np.linalg.norm(self.human_position - self.robot_position[:, None], axis=-1)
-        gaps = gaps - self.human_radius - robot_radius
-        d_min = np.where(self.human_present, gaps, np.inf).min(axis=1, initial=np.inf)
-        d_pr = np.linalg.norm(self.handle_position() - self.patient_position, axis=-1)
-        if self.layout.has_obstacles:
-            centre = self.robot_position[:, None]
-            inside = inside_polygons(centre, self.polygons)
-            d_o = distance_to_obstacles(centre, self.edges, inside)[:, 0] - robot_radius
-        else:
-            d_o = np.full(self.num_envs, np.inf)
-        d_goal = np.linalg.norm(self.robot_goal - self.robot_position, axis=-1)
-        return {"d_min": d_min, "d_pr": d_pr, "d_o": d_o, "d_goal": d_goal}
+        return reward_distances(
+            self.robot_position,
+            self.config.robot.radius_m,
+            self.human_position,
+            self.human_radius,
+            self.human_present,
+            self.handle_position(),
+            self.patient_position,
+            self.robot_goal,
+            (self.polygons, self.edges) if self.layout.has_obstacles else None,
+        )
 
     # ------------------------------------------------------------------------------------- crowd
-    def _crowd_velocities(self) -> np.ndarray:
+    def crowd_velocities(self) -> np.ndarray:
         config = self.config
         crowd = config.crowd
         b, n = self.human_present.shape
@@ -214,7 +240,7 @@ class CoNavWorld:
             new = social_force_velocities(position, velocity, radius, speed, goal, sees, crowd.social_force, config.dt_s, edges)
         return np.where(present[..., None], new[:, :n], 0.0)
 
-    def _update_human_goals(self) -> None:
+    def update_human_goals(self) -> None:
         crowd = self.config.crowd
         rng = self.rng
         arrived = self.human_present & (
@@ -259,7 +285,7 @@ class CoNavWorld:
         v_max = config.robot.max_speed_mps
         robot_velocity = np.where(speed > v_max, actions * (v_max / np.where(speed > 0, speed, 1.0)), actions)
 
-        human_velocity = self._crowd_velocities()
+        human_velocity = self.crowd_velocities()
         hands_velocity = patient_velocity(
             config.patient, self.patient_state, self.rng, robot_velocity, self.patient_position, self.handle_position(), dt
         )
@@ -283,7 +309,7 @@ class CoNavWorld:
         self.previous_goal_distance = d["d_goal"]
         self.min_human_distance = np.minimum(self.min_human_distance, d["d_min"])
         self.intimate_steps += d["d_min"] < INTIMATE_DISTANCE_M
-        self._update_human_goals()
+        self.update_human_goals()
 
         all_rows = np.arange(self.num_envs)
         obs = self._observe(all_rows, reset=False)
