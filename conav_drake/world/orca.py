@@ -68,52 +68,59 @@ def _initial_result(radius, opt_velocity, direction_opt: bool) -> np.ndarray:
 
 
 def _linear_program2(lines: _Lines, radius, opt_velocity, direction_opt: bool):
-    """The optimum RVO2's linearProgram2 finds, computed for all lines at once: (result, feasible).
+    """The optimum RVO2's linearProgram2 finds, without its sequential pass: (result, feasible).
 
     RVO2 adds the lines one by one, re-solving on a line whenever the current result violates it.
     Its result is the unique optimum of a convex problem (the closest point to opt_velocity, or
     the farthest along it, within the speed circle and all half-planes). That optimum is either
-    the unconstrained start point or lies on one line i, where it is the 1D optimum on line i
-    subject to every other line: so solving the 1D problem on every line at once (an (R, L, L)
-    array operation instead of L sequential passes) and keeping the best feasible candidate gives
-    the same velocity. `feasible` is False where the lines admit no velocity (RVO2's failure).
+    RVO2's start point or lies on a line the start point violates, where it is the 1D optimum on
+    that line subject to every other line. Solving those 1D problems at once, as (R, violated, L)
+    array operations, and keeping the best feasible one gives the same velocity. `feasible` is
+    False where the lines admit no velocity (RVO2's failure, handled by linearProgram3).
     """
     px, py = lines.point[..., 0], lines.point[..., 1]
     dx, dy = lines.direction[..., 0], lines.direction[..., 1]
-    valid = lines.valid
     start = _initial_result(radius, opt_velocity, direction_opt)
-    sx, sy = start[:, 0:1], start[:, 1:2]
-    start_ok = ~np.any(valid & (dx * (py - sy) - dy * (px - sx) > 0.0), axis=1)
-    if px.shape[1] == 0 or start_ok.all():
+    violated = lines.valid & (dx * (py - start[:, 1:2]) - dy * (px - start[:, 0:1]) > 0.0)
+    start_ok = ~violated.any(axis=1)
+    if start_ok.all():
         return start, start_ok
-    # Only rows whose start point violates a line need the line candidates.
+    # Only rows whose start point violates a line need the line candidates, and the optimum lies
+    # on one of the lines the start violates (were it only on satisfied lines, the start, optimal
+    # without them, would be optimal with them): candidates i range over the violated lines.
     rows = np.flatnonzero(~start_ok)
-    px, py, dx, dy, valid = px[rows], py[rows], dx[rows], dy[rows], valid[rows]
-    # 1D problem on each line i: the chord inside the speed circle ...
-    dot = px * dx + py * dy
-    discriminant = dot * dot + (radius[rows] ** 2)[:, None] - (px * px + py * py)
-    feasible = valid & (discriminant >= 0.0)
+    violated = violated[rows]
+    count = int(violated.sum(axis=1).max())
+    order = np.argsort(~violated, axis=1, kind="stable")[:, :count]  # violated lines first
+    cand_valid = np.take_along_axis(violated, order, axis=1)
+    px, py, dx, dy, valid = px[rows], py[rows], dx[rows], dy[rows], lines.valid[rows]
+    ci_x, ci_y = np.take_along_axis(px, order, 1), np.take_along_axis(py, order, 1)
+    di_x, di_y = np.take_along_axis(dx, order, 1), np.take_along_axis(dy, order, 1)
+    # 1D problem on each candidate line i: the chord inside the speed circle ...
+    dot = ci_x * di_x + ci_y * di_y
+    discriminant = dot * dot + (radius[rows] ** 2)[:, None] - (ci_x * ci_x + ci_y * ci_y)
+    feasible = cand_valid & (discriminant >= 0.0)
     root = np.sqrt(np.maximum(discriminant, 0.0))
     t_left, t_right = -dot - root, -dot + root
-    # ... cut by every other line j: det(d_i, d_j) t >= det(d_j, p_i - p_j) bounds t on one side.
-    di_x, di_y, pi_x, pi_y = dx[:, :, None], dy[:, :, None], px[:, :, None], py[:, :, None]
-    dj_x, dj_y, pj_x, pj_y = dx[:, None, :], dy[:, None, :], px[:, None, :], py[:, None, :]
-    denominator = di_x * dj_y - di_y * dj_x  # (r, i, j)
-    numerator = dj_x * (pi_y - pj_y) - dj_y * (pi_x - pj_x)
-    other = valid[:, None, :] & ~np.eye(px.shape[1], dtype=bool)
+    # ... cut by every other line j: det(d_i, d_j) t >= det(d_j, p_i - p_j) bounds t on one side
+    # (j = i is parallel with a zero numerator, so it never bounds nor fails).
+    a_x, a_y, q_x, q_y = di_x[:, :, None], di_y[:, :, None], ci_x[:, :, None], ci_y[:, :, None]
+    b_x, b_y, r_x, r_y = dx[:, None, :], dy[:, None, :], px[:, None, :], py[:, None, :]
+    denominator = a_x * b_y - a_y * b_x  # (r, i, j)
+    numerator = b_x * (q_y - r_y) - b_y * (q_x - r_x)
+    valid_j = valid[:, None, :]
     parallel = np.abs(denominator) <= EPSILON
-    feasible &= ~np.any(other & parallel & (numerator < 0.0), axis=2)
+    feasible &= ~np.any(valid_j & parallel & (numerator < 0.0), axis=2)
     t = numerator / np.where(parallel, 1.0, denominator)
-    bounding = other & ~parallel
-    t_right = np.minimum(t_right, np.where(bounding & (denominator >= 0.0), t, np.inf).min(axis=2))
-    t_left = np.maximum(t_left, np.where(bounding & (denominator < 0.0), t, -np.inf).max(axis=2))
+    t_right = np.minimum(t_right, np.where(valid_j & (denominator > EPSILON), t, np.inf).min(axis=2))
+    t_left = np.maximum(t_left, np.where(valid_j & (denominator < -EPSILON), t, -np.inf).max(axis=2))
     feasible &= t_left <= t_right
     ox, oy = opt_velocity[rows, 0:1], opt_velocity[rows, 1:2]
     if direction_opt:
-        t_best = np.where(ox * dx + oy * dy > 0.0, t_right, t_left)
+        t_best = np.where(ox * di_x + oy * di_y > 0.0, t_right, t_left)
     else:
-        t_best = np.clip(dx * (ox - px) + dy * (oy - py), t_left, np.maximum(t_left, t_right))
-    cx, cy = px + t_best * dx, py + t_best * dy
+        t_best = np.clip(di_x * (ox - ci_x) + di_y * (oy - ci_y), t_left, np.maximum(t_left, t_right))
+    cx, cy = ci_x + t_best * di_x, ci_y + t_best * di_y
     score = -(cx * ox + cy * oy) if direction_opt else (cx - ox) ** 2 + (cy - oy) ** 2
     best = np.argmin(np.where(feasible, score, np.inf), axis=1)
     pick = np.arange(len(rows))
@@ -163,40 +170,47 @@ def _linear_program3(lines: _Lines, num_obstacle_slots: int, begin, radius, resu
 
 
 def _agent_lines(position, velocity, radius, neighbors, neighbor_valid, inv_time_horizon, dt) -> _Lines:
-    """ORCA half-planes induced by the selected neighbours (R, K) of each row."""
-    other_pos = position[neighbors]  # (R, K, 2)
-    relative_position = other_pos - position[:, None]
-    relative_velocity = velocity[:, None] - velocity[neighbors]
-    dist_sq = np.sum(relative_position**2, axis=-1)
-    combined_radius = radius[:, None] + radius[neighbors]
-    combined_sq = combined_radius**2
+    """ORCA half-planes induced by the selected neighbours (R, K) of each row.
+
+    Written with separate x and y arrays: this runs on every agent pair, and numpy reductions
+    over a trailing axis of length 2 cost more than the arithmetic itself.
+    """
+    x, y = position[:, 0], position[:, 1]
+    vx, vy = velocity[:, 0], velocity[:, 1]
+    rx, ry = x[neighbors] - x[:, None], y[neighbors] - y[:, None]  # relative position (R, K)
+    ux, uy = vx[:, None] - vx[neighbors], vy[:, None] - vy[neighbors]  # relative velocity
+    dist_sq = rx * rx + ry * ry
+    r = radius[:, None] + radius[neighbors]
+    r_sq = r * r
     # No collision: project on the cut-off circle or on a leg of the truncated cone.
-    w = relative_velocity - inv_time_horizon * relative_position
-    w_length_sq = np.sum(w * w, axis=-1)
-    dot = np.sum(w * relative_position, axis=-1)
-    on_cutoff = (dot < 0.0) & (dot * dot > combined_sq * w_length_sq)
-    w_length = np.sqrt(w_length_sq)
-    unit_w = w / np.where(w_length > 0.0, w_length, 1.0)[..., None]
-    cutoff_direction = np.stack([unit_w[..., 1], -unit_w[..., 0]], axis=-1)
-    cutoff_u = ((combined_radius * inv_time_horizon - w_length)[..., None]) * unit_w
-    leg = np.sqrt(np.maximum(dist_sq - combined_sq, 0.0))
-    px, py, r = relative_position[..., 0], relative_position[..., 1], combined_radius
-    safe_dist_sq = np.where(dist_sq > 0.0, dist_sq, 1.0)
-    left_leg = np.stack([px * leg - py * r, px * r + py * leg], axis=-1) / safe_dist_sq[..., None]
-    right_leg = -np.stack([px * leg + py * r, -px * r + py * leg], axis=-1) / safe_dist_sq[..., None]
-    leg_direction = np.where((cross(relative_position, w) > 0.0)[..., None], left_leg, right_leg)
-    leg_u = np.sum(relative_velocity * leg_direction, axis=-1)[..., None] * leg_direction - relative_velocity
+    wx, wy = ux - inv_time_horizon * rx, uy - inv_time_horizon * ry
+    w_sq = wx * wx + wy * wy
+    dot = wx * rx + wy * ry
+    on_cutoff = (dot < 0.0) & (dot * dot > r_sq * w_sq)
+    w_len = np.sqrt(w_sq)
+    safe_w = np.where(w_len > 0.0, w_len, 1.0)
+    cut_x, cut_y = wx / safe_w, wy / safe_w  # unit w
+    cut_scale = r * inv_time_horizon - w_len
+    leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0))
+    inv_d = 1.0 / np.where(dist_sq > 0.0, dist_sq, 1.0)
+    left = rx * wy - ry * wx > 0.0
+    leg_x = np.where(left, rx * leg - ry * r, -(rx * leg + ry * r)) * inv_d
+    leg_y = np.where(left, rx * r + ry * leg, -(-rx * r + ry * leg)) * inv_d
+    leg_dot = ux * leg_x + uy * leg_y
     # Collision now: project on the cut-off circle of one time step.
-    w_now = relative_velocity - relative_position / dt
-    w_now_length = np.linalg.norm(w_now, axis=-1)
-    unit_now = w_now / np.where(w_now_length > 0.0, w_now_length, 1.0)[..., None]
-    now_direction = np.stack([unit_now[..., 1], -unit_now[..., 0]], axis=-1)
-    now_u = ((combined_radius / dt - w_now_length)[..., None]) * unit_now
-    colliding = (dist_sq <= combined_sq)[..., None]
-    on_cutoff = on_cutoff[..., None]
-    direction = np.where(colliding, now_direction, np.where(on_cutoff, cutoff_direction, leg_direction))
-    u = np.where(colliding, now_u, np.where(on_cutoff, cutoff_u, leg_u))
-    return _Lines(velocity[:, None] + 0.5 * u, direction, neighbor_valid)
+    nx, ny = ux - rx / dt, uy - ry / dt
+    n_len = np.sqrt(nx * nx + ny * ny)
+    safe_n = np.where(n_len > 0.0, n_len, 1.0)
+    now_x, now_y = nx / safe_n, ny / safe_n
+    now_scale = r / dt - n_len
+    colliding = dist_sq <= r_sq
+    # Line direction and u (the smallest change of relative velocity out of the obstacle).
+    dir_x = np.where(colliding, now_y, np.where(on_cutoff, cut_y, leg_x))
+    dir_y = np.where(colliding, -now_x, np.where(on_cutoff, -cut_x, leg_y))
+    u_x = np.where(colliding, now_scale * now_x, np.where(on_cutoff, cut_scale * cut_x, leg_dot * leg_x - ux))
+    u_y = np.where(colliding, now_scale * now_y, np.where(on_cutoff, cut_scale * cut_y, leg_dot * leg_y - uy))
+    point = np.stack([vx[:, None] + 0.5 * u_x, vy[:, None] + 0.5 * u_y], axis=-1)
+    return _Lines(point, np.stack([dir_x, dir_y], axis=-1), neighbor_valid)
 
 
 def _perp_left(v):
@@ -389,8 +403,9 @@ def orca_velocities(
         )
     result, feasible = _linear_program2(lines, speed, pref, direction_opt=False)
     if not feasible.all():
-        # RVO2 enters linearProgram3 at its first failing line with the partial result; the
-        # minimax optimum it converges to is the same when started from the first line.
+        # RVO2 enters linearProgram3 at its first failing line with its partial result; the
+        # minimax optimum it converges to is the same when started from the first line with the
+        # start point (tests/world/test_orca.py compares against RVO2).
         begin = np.where(feasible, lines.point.shape[1], 0)
         result = _linear_program3(lines, num_obstacle_slots, begin, speed, result)
     return result.reshape(batch, agents, 2)
