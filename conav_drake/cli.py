@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "conav_drake.commands.perception_train",
     "conav_drake.commands.perception_eval",
     "conav_drake.commands.train",
+    "conav_drake.commands.ablate",
 )
 
 

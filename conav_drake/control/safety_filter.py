@@ -59,8 +59,11 @@ never raises on the numbers it is given; invalid inputs (NaN, wrong shapes) are 
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
 import math
+import os
 from typing import Literal
 
 import numpy as np
@@ -74,9 +77,28 @@ from conav_drake.platform import CONTACT_DISTANCE_M
 
 # Large finite bound instead of inf: OSQP clips at its OSQP_INFTY (1e30) anyway.
 _INF = 1e30
-# u_policy violating the hard rows by no more than this is passed through without a solve (OSQP
-# would find no active row and print "Polishing not needed" on stdout).
+# u_policy violating the hard rows by no more than this is passed through without a solve.
 _PASS_TOLERANCE = 1e-9
+# OSQP's polish step prints "Polishing not needed ..." with printf even with verbose=False (a known
+# quirk of OSQP 1.x when it finds no active row, which a loose tolerance near the boundary can
+# cause), so the C-level stdout is pointed at the null device while OSQP runs.
+_LIBC = ctypes.CDLL(None)
+_NULL_FD = os.open(os.devnull, os.O_WRONLY)
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout():
+    _LIBC.fflush(None)
+    saved = os.dup(1)
+    os.dup2(_NULL_FD, 1)
+    try:
+        yield
+    finally:
+        _LIBC.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 # Push-out direction when a centre sits exactly on the robot's (any unit vector is a valid row).
 _DEGENERATE_NORMAL = np.array([1.0, 0.0])
 
@@ -389,14 +411,16 @@ class SafetyFilter:
     def _solve(self, solver, **data):
         """update + solve; a second pass to refine_eps when polishing missed the active set."""
         solver.update(**data)
-        result = solver.solve(raise_error=False)
+        with _quiet_c_stdout():
+            result = solver.solve(raise_error=False)
         info = result.info
         solve_time = info.update_time + info.solve_time + info.polish_time
         iterations = info.iter
         eps = self.config.refine_eps
         if eps is not None and info.status_val == osqp.SolverStatus.OSQP_SOLVED and info.status_polish != 1:
             solver.update_settings(eps_abs=eps, eps_rel=eps)
-            result = solver.solve(raise_error=False)
+            with _quiet_c_stdout():
+                result = solver.solve(raise_error=False)
             solver.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
             solve_time += result.info.solve_time + result.info.polish_time
             iterations += result.info.iter

@@ -1,0 +1,51 @@
+"""`conav ablate --config FILE.yaml`: the safety-layer ablation grid on the fast world.
+
+Runs {policy} x {filter} x {stop} x {humans} x {scenario} (conav_drake.control.ablation), on a
+local process pool, and writes ablation.json, ablation.md and the plots into the output folder.
+Ray is not wired in yet: cells run on local processes only (docs/control.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "ablation" / "default.yaml"
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "ablate",
+        help="safety-filter / safety-stop ablation grid on the fast world (tables + plots)",
+        description=__doc__.splitlines()[2],
+    )
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                        help="AblationConfig YAML (default: configs/ablation/default.yaml)")
+    parser.add_argument("--output-dir", type=Path, default=None, help="overrides output_dir of the config")
+    parser.add_argument("--episodes", type=int, default=None, help="overrides episodes (every policy)")
+    parser.add_argument("--workers", type=int, default=None, help="overrides workers")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from conav_drake.config import load_yaml
+    from conav_drake.control.ablation import AblationConfig, run_grid, write_report
+
+    config = load_yaml(AblationConfig, args.config)
+    overrides = {}
+    if args.episodes is not None:
+        overrides.update(episodes=args.episodes, episodes_per_policy={})
+    if args.workers is not None:
+        overrides["workers"] = args.workers
+    if args.output_dir is not None:
+        overrides["output_dir"] = str(args.output_dir)
+    config = dataclasses.replace(config, **overrides)  # __post_init__ re-validates
+    config.check_checkpoints()
+    results = run_grid(config)
+    paths = write_report(config, results, Path(config.output_dir))
+    print((Path(paths["markdown"])).read_text())
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    return 0

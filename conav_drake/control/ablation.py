@@ -1,0 +1,376 @@
+"""Safety-layer ablation: a grid of {policy} x {filter} x {stop} x {humans} x {scenario} cells.
+
+Each cell runs `episodes` episodes of the fast world with the policy, optionally the OSQP safety
+filter and optionally the Fig. 8 safety stop stacked on it, and summarises them with the shared
+metrics (conav_drake.evaluate). Every cell of one (scenario, humans) pair uses the same world seed,
+so all arms face the same episode starts (common random numbers); a cell's result depends only on
+its own settings, never on which worker ran it or in what order, so any pool size gives the same
+numbers.
+
+Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
+`dsrnn`, which need a checkpoint (AblationConfig.checkpoints): a learned arm whose checkpoint does
+not exist stops the whole run before any cell starts, with an error naming the policy and the path
+(no partial grid that silently lacks an arm).
+
+The stop arm stops at stop.stop_distance_m (0.20 m by default here, not the paper's 0.25 m): the
+fast world ends an episode as a contact loss the moment d_pr exceeds 0.25 m, so a stop at exactly
+0.25 m could never act before the loss; 0.20 m is the paper's rule with a 5 cm margin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from conav_drake.config import ConfigError, check_range, to_dict
+from conav_drake.control.mpc import MpcConfig
+from conav_drake.control.safety_filter import SafetyFilterConfig
+from conav_drake.control.safety_stop import SafetyStopConfig
+
+SCRIPTED = ("straight", "orca")
+LEARNED = ("v1", "v2", "dsrnn")
+POLICIES = SCRIPTED + ("mpc",) + LEARNED
+SCENARIOS = ("circle_crossing", "hospital_corridor")
+# At most this many filter solve times per cell are kept for the histogram.
+_SOLVE_TIME_SAMPLES = 20_000
+
+
+def _ablation_stop() -> SafetyStopConfig:
+    return SafetyStopConfig(stop_distance_m=0.20, resume_distance_m=0.15, resume_ticks=1)
+
+
+@dataclasses.dataclass
+class AblationConfig:
+    policies: list[str] = dataclasses.field(default_factory=lambda: ["straight", "orca", "mpc"])
+    # "off" or a key of filter_variants.
+    filters: list[str] = dataclasses.field(default_factory=lambda: ["off", "osqp"])
+    stops: list[Literal["off", "on"]] = dataclasses.field(default_factory=lambda: ["off", "on"])
+    humans: list[int] = dataclasses.field(default_factory=lambda: [5, 10, 17])
+    scenarios: list[str] = dataclasses.field(default_factory=lambda: list(SCENARIOS))
+    episodes: int = 500
+    # Fewer (or more) episodes for some policies, e.g. {mpc: 100}: the MPC costs ~10 ms per tick.
+    episodes_per_policy: dict[str, int] = dataclasses.field(default_factory=dict)
+    batch: int = 50  # episodes simulated at once in a cell
+    seed: int = 0
+    workers: int = 2  # local processes; cells are the unit of work
+    human_source: Literal["truth", "belief"] = "truth"
+    filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
+        default_factory=lambda: {"osqp": SafetyFilterConfig()}
+    )
+    stop: SafetyStopConfig = dataclasses.field(default_factory=_ablation_stop)
+    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
+    checkpoints: dict[str, str] = dataclasses.field(
+        default_factory=lambda: {name: f"models/policies/{name}.safetensors" for name in LEARNED}
+    )
+    output_dir: str = "runs/ablation"
+
+    def __post_init__(self) -> None:
+        for name, allowed, values in (
+            ("policies", POLICIES, self.policies),
+            ("scenarios", SCENARIOS, self.scenarios),
+            ("filters", ("off", *self.filter_variants), self.filters),
+        ):
+            if not values:
+                raise ConfigError(f"{name}: must list at least one of {list(allowed)}")
+            for value in values:
+                if value not in allowed:
+                    raise ConfigError(f"{name}: {value!r} is not one of {list(allowed)}")
+        if not self.stops or not self.humans:
+            raise ConfigError("stops and humans: must not be empty")
+        if "off" in self.filter_variants:
+            raise ConfigError("filter_variants: 'off' is reserved for the unfiltered arm")
+        for count in self.humans:
+            check_range("humans[]", count, 0, 500)
+        check_range("episodes", self.episodes, 1, 10**7)
+        for name, count in self.episodes_per_policy.items():
+            if name not in POLICIES:
+                raise ConfigError(f"episodes_per_policy: {name!r} is not one of {list(POLICIES)}")
+            check_range(f"episodes_per_policy.{name}", count, 1, 10**7)
+        check_range("batch", self.batch, 1, 4096)
+        check_range("workers", self.workers, 1, 256)
+
+    def check_checkpoints(self) -> None:
+        """Raises ConfigError for a learned policy in `policies` whose checkpoint file is missing."""
+        for name in self.policies:
+            if name in LEARNED:
+                path = self.checkpoints.get(name)
+                if path is None or not Path(path).is_file():
+                    raise ConfigError(
+                        f"policies: the checkpoint for {name!r} does not exist yet ({path}); train it "
+                        f"(conav train) or remove {name!r} from policies"
+                    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    scenario: str
+    humans: int
+    policy: str
+    filter: str
+    stop: str
+    episodes: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.policy}|filter={self.filter}|stop={self.stop}"
+
+
+def cells_of(config: AblationConfig) -> list[Cell]:
+    """The grid in a fixed order: scenario, humans, policy, filter, stop."""
+    return [
+        Cell(scenario, humans, policy, filter_name, stop, config.episodes_per_policy.get(policy, config.episodes))
+        for scenario, humans, policy, filter_name, stop in itertools.product(
+            config.scenarios, config.humans, config.policies, config.filters, config.stops
+        )
+    ]
+
+
+class CheckpointPolicy:
+    """A trained V1 / V2 / DS-RNN network as a deterministic fast-world policy (the action mean)."""
+
+    def __init__(self, path: str, num_envs: int, humans: int):
+        import torch
+
+        from conav_drake.policy.checkpoint import load_policy
+        from conav_drake.policy.network import OBSERVATION_KEYS
+
+        self._torch = torch
+        self.network, _metadata = load_policy(path)
+        self.keys = OBSERVATION_KEYS[self.network.config.variant]
+        self.hidden = self.network.initial_hidden(num_envs, humans)
+
+    def __call__(self, observation):
+        from conav_drake.policy.ppo import to_torch
+
+        with self._torch.no_grad():
+            out = self.network(to_torch(observation, self.keys), self.hidden)
+        self.hidden = out.hidden
+        return out.mean.numpy().astype(float)
+
+    def reset(self, done):
+        from conav_drake.policy.network import reset_hidden
+
+        self.hidden = reset_hidden(self.hidden, self._torch.as_tensor(done))
+
+
+def run_cell(config: AblationConfig, cell: Cell) -> dict:
+    """Runs one cell; returns its metrics and the safety layer's statistics (plain data)."""
+    from conav_drake.control.world_adapter import FilterLayer, MpcPolicy, SafetyStack, StopLayer
+    from conav_drake.evaluate import run_episodes, summarize
+    from conav_drake.world.config import scenario_config
+    from conav_drake.world.policies import make_policy
+    from conav_drake.world.world import CoNavWorld
+
+    start = time.perf_counter()
+    scenario = scenario_config(cell.scenario, humans=cell.humans)
+    if cell.policy == "v2":
+        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+    world = CoNavWorld(scenario, min(config.batch, cell.episodes), seed=config.seed)
+    if cell.policy == "mpc":
+        policy = MpcPolicy(world, config.mpc, config.human_source)
+    elif cell.policy in LEARNED:
+        policy = CheckpointPolicy(config.checkpoints[cell.policy], world.num_envs, scenario.humans)
+    else:
+        policy = make_policy(cell.policy, world)
+    filter_layer = None
+    if cell.filter != "off":
+        filter_layer = FilterLayer(world, config.filter_variants[cell.filter], config.human_source)
+    stop_layer = StopLayer(world, config.stop) if cell.stop == "on" else None
+    records = run_episodes(world, SafetyStack(policy, filter_layer, stop_layer), cell.episodes)
+    summary = summarize(records)
+    result = {
+        "cell": dataclasses.asdict(cell),
+        "metrics": summary["metrics"],
+        "ci95": summary["ci95"],
+        "episodes": summary["episodes"],
+        "wall_s": time.perf_counter() - start,
+    }
+    if filter_layer is not None:
+        times_us = np.asarray(filter_layer.solve_times_s) * 1e6
+        result["filter"] = {
+            **filter_layer.stats(),
+            "solve_median_us": float(np.median(times_us)) if len(times_us) else math.nan,
+            "solve_p99_us": float(np.percentile(times_us, 99)) if len(times_us) else math.nan,
+            "solve_times_us": times_us[:_SOLVE_TIME_SAMPLES].round(2).tolist(),
+        }
+    if stop_layer is not None:
+        result["stop"] = stop_layer.stats()
+    if cell.policy == "mpc":
+        result["mpc"] = policy.stats()
+    return result
+
+
+def _run_cell_star(args) -> dict:
+    return run_cell(*args)
+
+
+def run_grid(config: AblationConfig, progress: bool = True) -> list[dict]:
+    """All cells, on a local process pool of config.workers processes (in-process for 1)."""
+    from tqdm import tqdm
+
+    config.check_checkpoints()
+    cells = cells_of(config)
+    bar = tqdm(total=sum(c.episodes for c in cells), desc="ablation episodes", unit="ep", disable=not progress)
+    results = {}
+    if config.workers == 1:
+        outputs = map(_run_cell_star, ((config, cell) for cell in cells))
+        pool = None
+    else:
+        import multiprocessing
+
+        # spawn: workers start clean (no forked OSQP/CasADi/torch state); cells are independent.
+        pool = multiprocessing.get_context("spawn").Pool(config.workers)
+        outputs = pool.imap_unordered(_run_cell_star, ((config, cell) for cell in cells))
+    try:
+        for output in outputs:
+            cell = Cell(**output["cell"])
+            results[cell] = output
+            bar.update(cell.episodes)
+            bar.set_postfix_str(f"{len(results)}/{len(cells)} cells")
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+        bar.close()
+    return [results[cell] for cell in cells]
+
+
+# --- reporting ------------------------------------------------------------------------------------
+def filter_effects(results: list[dict]) -> list[dict]:
+    """For each cell with a filter: collisions and success against the same arm without it."""
+    index = {Cell(**r["cell"]): r for r in results}
+    effects = []
+    for cell, result in index.items():
+        if cell.filter == "off":
+            continue
+        base = index.get(dataclasses.replace(cell, filter="off"))
+        if base is None:
+            continue
+        m, b = result["metrics"], base["metrics"]
+        collisions = m["collision_dynamic"] + m["collision_static"]
+        base_collisions = b["collision_dynamic"] + b["collision_static"]
+        effects.append(
+            {
+                **dataclasses.asdict(cell),
+                "collisions_off": base_collisions,
+                "collisions_on": collisions,
+                "collision_reduction": (base_collisions - collisions) / base_collisions if base_collisions else math.nan,
+                "success_change_points": 100.0 * (m["success"] - b["success"]),
+                "contact_loss_on": m["contact_loss"],
+            }
+        )
+    return effects
+
+
+def _pct(value: float) -> str:
+    return "nan" if value is None or not math.isfinite(value) else f"{100 * value:.1f}"
+
+
+def markdown_tables(results: list[dict], effects: list[dict]) -> str:
+    lines = [
+        "| scenario | humans | policy | filter | stop | episodes | success % | dyn. coll. % | static coll. % "
+        "| contact loss % | timeout % | nav. time s | interventions % | filter solve p50 / p99 us |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        c, m = r["cell"], r["metrics"]
+        f = r.get("filter")
+        solve = f"{f['solve_median_us']:.0f} / {f['solve_p99_us']:.0f}" if f and math.isfinite(f["solve_median_us"]) else "-"
+        nav = f"{m['nav_time_s']:.1f}" if math.isfinite(m["nav_time_s"]) else "nan"
+        lines.append(
+            f"| {c['scenario']} | {c['humans']} | {c['policy']} | {c['filter']} | {c['stop']} | {r['episodes']} "
+            f"| {_pct(m['success'])} | {_pct(m['collision_dynamic'])} | {_pct(m['collision_static'])} "
+            f"| {_pct(m['contact_loss'])} | {_pct(m['timeout'])} | {nav} "
+            f"| {_pct(f['intervention_rate']) if f else '-'} | {solve} |"
+        )
+    lines += [
+        "",
+        "Filter effect (same arm, filter on vs off):",
+        "",
+        "| scenario | humans | policy | filter | stop | collisions off % | collisions on % | reduction % "
+        "| success change (points) | contact loss on % |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in effects:
+        lines.append(
+            f"| {e['scenario']} | {e['humans']} | {e['policy']} | {e['filter']} | {e['stop']} "
+            f"| {_pct(e['collisions_off'])} | {_pct(e['collisions_on'])} | {_pct(e['collision_reduction'])} "
+            f"| {e['success_change_points']:+.1f} | {_pct(e['contact_loss_on'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_plots(results: list[dict], directory: Path) -> list[Path]:
+    """success vs collision per arm, intervention rate per arm, filter solve-time histogram."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    scenarios = sorted({r["cell"]["scenario"] for r in results})
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(6 * len(scenarios), 5), squeeze=False)
+    for ax, scenario in zip(axes[0], scenarios):
+        for r in (r for r in results if r["cell"]["scenario"] == scenario):
+            c, m = r["cell"], r["metrics"]
+            collisions = 100 * (m["collision_dynamic"] + m["collision_static"])
+            marker = {"off": "o", "on": "s"}[c["stop"]]
+            color = "tab:blue" if c["filter"] == "off" else "tab:orange"
+            ax.scatter(collisions, 100 * m["success"], marker=marker, color=color)
+            ax.annotate(f"{c['policy']} {c['humans']}h", (collisions, 100 * m["success"]), fontsize=6)
+        ax.set_xlabel("collision rate (dynamic + static) %")
+        ax.set_ylabel("success rate %")
+        ax.set_title(f"{scenario}: blue = no filter, orange = filter; o = no stop, s = stop")
+    fig.tight_layout()
+    paths.append(directory / "success_vs_collision.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    filtered = [r for r in results if "filter" in r]
+    if filtered:
+        fig, ax = plt.subplots(figsize=(max(6, 0.4 * len(filtered)), 4))
+        labels = [f"{r['cell']['scenario'][:8]} {r['cell']['humans']}h {r['cell']['policy']} stop={r['cell']['stop']}"
+                  for r in filtered]
+        ax.bar(range(len(filtered)), [100 * r["filter"]["intervention_rate"] for r in filtered])
+        ax.set_xticks(range(len(filtered)), labels, rotation=90, fontsize=6)
+        ax.set_ylabel("filter intervention rate % of ticks")
+        fig.tight_layout()
+        paths.append(directory / "intervention_rate.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+
+        times = np.concatenate([np.asarray(r["filter"]["solve_times_us"]) for r in filtered])
+        if len(times):
+            fig, ax = plt.subplots(figsize=(6, 4))
+            ax.hist(times, bins=np.logspace(np.log10(max(times.min(), 1.0)), np.log10(times.max() + 1), 60))
+            ax.set_xscale("log")
+            ax.set_xlabel("OSQP update + solve + polish time per filtered tick (us)")
+            ax.set_ylabel("ticks")
+            ax.set_title(f"median {np.median(times):.0f} us, p99 {np.percentile(times, 99):.0f} us")
+            fig.tight_layout()
+            paths.append(directory / "solve_time_histogram.png")
+            fig.savefig(paths[-1], dpi=120)
+            plt.close(fig)
+    return paths
+
+
+def write_report(config: AblationConfig, results: list[dict], directory: Path) -> dict[str, Path]:
+    directory.mkdir(parents=True, exist_ok=True)
+    effects = filter_effects(results)
+    json_path = directory / "ablation.json"
+    compact = [{k: v for k, v in r.items() if k != "filter"} | (
+        {"filter": {k: v for k, v in r["filter"].items() if k != "solve_times_us"}} if "filter" in r else {}
+    ) for r in results]
+    json_path.write_text(json.dumps({"config": to_dict(config), "cells": compact, "filter_effects": effects},
+                                    indent=2, default=float) + "\n")
+    md_path = directory / "ablation.md"
+    md_path.write_text(markdown_tables(results, effects))
+    plots = write_plots(results, directory)
+    return {"json": json_path, "markdown": md_path, **{p.stem: p for p in plots}}

@@ -1,0 +1,176 @@
+"""The safety layer and the MPC in the fast world (conav_drake.world): per-episode states and wrappers.
+
+What the safety layer knows about each episode of a `CoNavWorld` (duck-typed; nothing from the
+world package is imported):
+- robot: position, fixed heading, disc radius (the world's robot config);
+- humans: `human_source` "truth" gives every present human within `sensing_range_m` with its true
+  position and velocity, as the robot's front and rear lidars together (2 x 270 degrees) would
+  track them; "belief" gives the policy's own DS-RNN belief (`world.last_seen`: the 70-degree
+  field of view, humans out of view extrapolated at their last seen velocity);
+- static obstacles: the world's obstacle edges as segments (the map);
+- patient: the hands' position from the world (the fast world has no position estimator; the
+  Drake diagram's EKF supplies it there) and the observation's noisy gait velocity.
+"""
+
+from __future__ import annotations
+
+import collections
+from typing import Literal
+
+import numpy as np
+
+from conav_drake.control.mpc import MpcConfig, MpcController
+from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
+from conav_drake.control.safety_stop import SafetyStop, SafetyStopConfig
+from conav_drake.control.state import CoNavState
+from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
+
+HumanSource = Literal["truth", "belief"]
+
+
+def episode_states(world, observation, human_source: HumanSource = "truth",
+                   sensing_range_m: float = LIDAR_RANGE_MAX_M) -> list[CoNavState]:
+    """One CoNavState per episode of `world` (see the module docstring for what each field holds)."""
+    if human_source == "truth":
+        positions, velocities = world.human_position, world.human_velocity
+        in_range = np.linalg.norm(positions - world.robot_position[:, None], axis=-1) <= sensing_range_m
+        masks = world.human_present & in_range
+    elif human_source == "belief":
+        positions, velocities = world.last_seen[..., :2], world.last_seen[..., 2:]
+        masks = world.human_present
+    else:
+        raise ValueError(f"human_source: must be 'truth' or 'belief', got {human_source!r}")
+    edges = world.edges
+    radius = world.config.robot.radius_m
+    gait = np.asarray(observation["patient_velocity"], dtype=float)
+    states = []
+    for b in range(world.num_envs):
+        used = edges.mask[b]
+        states.append(
+            CoNavState(
+                robot_position=world.robot_position[b],
+                robot_heading=float(world.robot_heading[b]),
+                robot_radius=radius,
+                human_positions=positions[b],
+                human_velocities=velocities[b],
+                human_radii=world.human_radius[b],
+                human_mask=masks[b],
+                obstacle_segments=np.stack([edges.start[b][used], edges.end[b][used]], axis=1),
+                patient_position=world.patient_position[b],
+                patient_velocity=gait[b],
+                handle_in_base=np.asarray(HANDLE_IN_BASE[:2]),
+            )
+        )
+    return states
+
+
+class FilterLayer:
+    """One SafetyFilter per episode (each keeps its own warm start); records what it did."""
+
+    def __init__(self, world, config: SafetyFilterConfig, human_source: HumanSource = "truth"):
+        self.world, self.human_source = world, human_source
+        self.filters = [SafetyFilter(config) for _ in range(world.num_envs)]
+        self.calls = 0
+        self.interventions = 0
+        self.outcomes: collections.Counter = collections.Counter()
+        self.solve_times_s: list[float] = []
+
+    def __call__(self, observation, actions: np.ndarray) -> np.ndarray:
+        states = episode_states(self.world, observation, self.human_source)
+        safe = np.empty_like(actions, dtype=float)
+        for b, (safety_filter, state) in enumerate(zip(self.filters, states)):
+            result = safety_filter.filter(state, actions[b])
+            safe[b] = result.u
+            self.calls += 1
+            self.interventions += result.intervened
+            self.outcomes[result.outcome] += 1
+            if result.outcome != "pass":
+                self.solve_times_s.append(result.solve_time_s)
+        return safe
+
+    def stats(self) -> dict:
+        return {
+            "calls": self.calls,
+            "intervention_rate": self.interventions / max(self.calls, 1),
+            "outcomes": dict(self.outcomes),
+        }
+
+
+class StopLayer:
+    """The Fig. 8 safety stop on the world's handle-to-hands distance, batched."""
+
+    def __init__(self, world, config: SafetyStopConfig):
+        self.world = world
+        self.stop = SafetyStop(config, world.num_envs)
+        self.calls = 0
+        self.stopped_steps = 0
+
+    def __call__(self, actions: np.ndarray) -> np.ndarray:
+        w = self.world
+        d_pr = np.linalg.norm(w.handle_position() - w.patient_position, axis=-1)
+        decision = self.stop.step(d_pr, actions)
+        self.calls += len(d_pr)
+        self.stopped_steps += int(decision.stopped.sum())
+        return decision.commands
+
+    def reset(self, done: np.ndarray) -> None:
+        self.stop.reset(done)
+
+    def stats(self) -> dict:
+        return {"stopped_share": self.stopped_steps / max(self.calls, 1)}
+
+
+class MpcPolicy:
+    """The CasADi MPC as a fast-world policy: one controller per episode, goal from the observation."""
+
+    def __init__(self, world, config: MpcConfig, human_source: HumanSource = "truth"):
+        self.world, self.human_source = world, human_source
+        self.controllers = [MpcController(config) for _ in range(world.num_envs)]
+        self.calls = 0
+        self.failures = 0
+        self.solve_times_s: list[float] = []
+
+    def __call__(self, observation) -> np.ndarray:
+        goals = np.asarray(observation["robot_node"][:, 4:6], dtype=float)
+        states = episode_states(self.world, observation, self.human_source)
+        actions = np.empty((self.world.num_envs, 2))
+        for b, (controller, state) in enumerate(zip(self.controllers, states)):
+            result = controller.solve(state, goals[b], last_u=self.world.robot_velocity[b])
+            actions[b] = result.u
+            self.calls += 1
+            self.failures += not result.success
+            self.solve_times_s.append(result.solve_time_s)
+        return actions
+
+    def reset(self, done: np.ndarray) -> None:
+        for b in np.flatnonzero(done):
+            self.controllers[b].reset()
+
+    def stats(self) -> dict:
+        times = np.asarray(self.solve_times_s) * 1e3
+        return {
+            "calls": self.calls,
+            "failure_rate": self.failures / max(self.calls, 1),
+            "median_ms": float(np.median(times)) if len(times) else float("nan"),
+            "p95_ms": float(np.percentile(times, 95)) if len(times) else float("nan"),
+        }
+
+
+class SafetyStack:
+    """policy -> optional safety filter -> optional safety stop, with the world's policy protocol."""
+
+    def __init__(self, policy, filter_layer: FilterLayer | None = None, stop_layer: StopLayer | None = None):
+        self.policy, self.filter_layer, self.stop_layer = policy, filter_layer, stop_layer
+
+    def __call__(self, observation) -> np.ndarray:
+        actions = np.asarray(self.policy(observation), dtype=float)
+        if self.filter_layer is not None:
+            actions = self.filter_layer(observation, actions)
+        if self.stop_layer is not None:
+            actions = self.stop_layer(actions)
+        return actions
+
+    def reset(self, done: np.ndarray) -> None:
+        self.policy.reset(done)
+        if self.stop_layer is not None:
+            self.stop_layer.reset(done)

@@ -1,0 +1,29 @@
+# The full safety-layer ablation of issue 6: conav ablate --config configs/ablation/default.yaml
+# Learned arms (v1, v2, dsrnn) can be added to `policies` once their checkpoints exist at the
+# paths under `checkpoints`; until then listing one stops the run with an error naming the path.
+policies: [straight, orca, mpc]
+filters: ["off", osqp]
+stops: ["off", "on"]
+humans: [5, 10, 17]
+scenarios: [circle_crossing, hospital_corridor]
+episodes: 500
+episodes_per_policy: {}
+batch: 50
+seed: 0
+workers: 2
+human_source: truth
+# The fast world counts d_o < 0.3 m as a static collision (Eq. 6), so the static margins are 0.35 m.
+filter_variants:
+  osqp:               # SafetyFilterConfig defaults otherwise (Joosse speed table: 0.4 m/s within 1.2 m)
+    obstacle_margin_m: 0.35
+stop:
+  stop_distance_m: 0.20   # the paper's 0.25 m rule with a 5 cm margin (see control/ablation.py)
+  resume_distance_m: 0.15
+  resume_ticks: 1
+mpc:
+  obstacle_margin_m: 0.35
+checkpoints:
+  v1: models/policies/v1.safetensors
+  v2: models/policies/v2.safetensors
+  dsrnn: models/policies/dsrnn.safetensors
+output_dir: runs/ablation

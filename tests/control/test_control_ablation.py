@@ -1,0 +1,104 @@
+"""The ablation grid, its config, the fast-world adapters and the `conav ablate` command."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from conav_drake import cli
+from conav_drake.config import ConfigError, from_dict
+from conav_drake.control.ablation import AblationConfig, Cell, cells_of, run_cell, run_grid, write_report
+from conav_drake.control.safety_filter import SafetyFilterConfig
+from conav_drake.control.safety_stop import SafetyStopConfig
+from conav_drake.control.world_adapter import FilterLayer, SafetyStack, StopLayer, episode_states
+from conav_drake.world.config import scenario_config
+from conav_drake.world.policies import make_policy
+from conav_drake.world.world import CoNavWorld
+
+TINY = dict(policies=["straight"], filters=["off", "osqp"], stops=["on"], humans=[3],
+            scenarios=["circle_crossing"], episodes=3, batch=3, workers=1)
+
+
+def test_grid_order_and_per_policy_episodes():
+    config = from_dict(AblationConfig, {**TINY, "policies": ["straight", "mpc"], "episodes_per_policy": {"mpc": 2}})
+    cells = cells_of(config)
+    assert [(c.policy, c.filter) for c in cells] == [("straight", "off"), ("straight", "osqp"), ("mpc", "off"), ("mpc", "osqp")]
+    assert [c.episodes for c in cells] == [3, 3, 2, 2]
+
+
+def test_missing_checkpoint_of_a_learned_arm_is_an_error_naming_it(tmp_path):
+    config = from_dict(AblationConfig, {**TINY, "policies": ["straight", "v1"],
+                                        "checkpoints": {"v1": str(tmp_path / "v1.safetensors")}})
+    with pytest.raises(ConfigError, match=r"'v1' does not exist yet .*v1.safetensors"):
+        config.check_checkpoints()
+
+
+@pytest.mark.parametrize(
+    "override, field",
+    [({"policies": ["teleport"]}, "policies"), ({"filters": ["cbf"]}, "filters"),
+     ({"scenarios": ["moon"]}, "scenarios"), ({"episodes": 0}, "episodes"),
+     ({"stops": ["maybe"]}, "stops")],
+)
+def test_bad_config_fields_are_named(override, field):
+    with pytest.raises(ConfigError, match=field):
+        from_dict(AblationConfig, {**TINY, **override})
+
+
+def test_conav_ablate_reports_a_missing_checkpoint_in_one_line(tmp_path, capsys):
+    path = tmp_path / "ablation.yaml"
+    path.write_text(json.dumps({**TINY, "policies": ["dsrnn"], "checkpoints": {"dsrnn": "nowhere.safetensors"}}))
+    assert cli.main(["ablate", "--config", str(path)]) == 2
+    assert "'dsrnn' does not exist yet" in capsys.readouterr().err
+
+
+def test_a_cell_is_deterministic_and_reports_the_safety_layer():
+    config = from_dict(AblationConfig, TINY)
+    cell = Cell("circle_crossing", 3, "straight", "osqp", "on", 3)
+    first, second = run_cell(config, cell), run_cell(config, cell)
+    np.testing.assert_equal(first["metrics"], second["metrics"])  # NaN-aware
+    assert first["episodes"] == 3
+    assert 0.0 <= first["filter"]["intervention_rate"] <= 1.0
+    assert sum(first["filter"]["outcomes"].values()) == first["filter"]["calls"]
+    assert "stopped_share" in first["stop"]
+
+
+def test_process_pool_gives_the_same_numbers_as_one_process(tmp_path):
+    config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2})
+    serial = run_grid(config, progress=False)
+    pooled = run_grid(dataclasses.replace(config, workers=2), progress=False)
+    np.testing.assert_equal([r["metrics"] for r in serial], [r["metrics"] for r in pooled])  # NaN-aware
+    paths = write_report(config, pooled, tmp_path)
+    table = paths["markdown"].read_text()
+    assert "| circle_crossing | 3 | straight | osqp | on |" in table and "Filter effect" in table
+    assert json.loads(paths["json"].read_text())["cells"][1]["filter"]["calls"] > 0
+    for name in ("success_vs_collision", "intervention_rate", "solve_time_histogram"):
+        assert paths[name].stat().st_size > 0
+
+
+def test_adapter_states_match_the_world():
+    world = CoNavWorld(scenario_config("hospital_corridor", humans=4), 2, seed=1)
+    obs = world.reset()
+    states = episode_states(world, obs)
+    assert len(states) == 2
+    for b, state in enumerate(states):
+        np.testing.assert_allclose(state.handle_position(), world.handle_position()[b])
+        np.testing.assert_allclose(state.contact_distance(), np.linalg.norm(world.handle_position()[b] - world.patient_position[b]))
+        assert state.obstacle_segments.shape[0] == world.edges.mask[b].sum() > 0
+        in_range = np.linalg.norm(world.human_position[b] - world.robot_position[b], axis=1) <= 10.0
+        np.testing.assert_array_equal(state.human_mask, world.human_present[b] & in_range)
+
+
+def test_filtered_commands_respect_the_cap_and_the_stop_zeroes_them_when_contact_is_lost():
+    world = CoNavWorld(scenario_config("circle_crossing", humans=5), 4, seed=2)
+    obs = world.reset()
+    stack = SafetyStack(make_policy("straight", world), FilterLayer(world, SafetyFilterConfig()),
+                        StopLayer(world, SafetyStopConfig(stop_distance_m=0.2, resume_distance_m=0.15)))
+    actions = stack(obs)
+    assert np.all(np.linalg.norm(actions, axis=1) <= 1.0 + 1e-6)
+    world.patient_position[1] += np.array([0.0, 0.22])  # d_pr = 0.22 > 0.2 in episode 1 only
+    actions = stack(obs)
+    np.testing.assert_array_equal(actions[1], [0.0, 0.0])
+    assert np.all(np.linalg.norm(actions[[0, 2, 3]], axis=1) > 0)
