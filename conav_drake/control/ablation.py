@@ -307,6 +307,15 @@ def markdown_tables(results: list[dict], effects: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def write_plots(results: list[dict], directory: Path) -> list[Path]:
     """success vs collision per arm, intervention rate per arm, filter solve-time histogram."""
     import matplotlib
@@ -328,10 +337,7 @@ def write_plots(results: list[dict], directory: Path) -> list[Path]:
         ax.set_xlabel("collision rate (dynamic + static) %")
         ax.set_ylabel("success rate %")
         ax.set_title(f"{scenario}: blue = no filter, orange = filter; o = no stop, s = stop")
-    fig.tight_layout()
-    paths.append(directory / "success_vs_collision.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(fig, directory / "success_vs_collision.png"))
 
     filtered = [r for r in results if "filter" in r]
     if filtered:
@@ -341,10 +347,7 @@ def write_plots(results: list[dict], directory: Path) -> list[Path]:
         ax.bar(range(len(filtered)), [100 * r["filter"]["intervention_rate"] for r in filtered])
         ax.set_xticks(range(len(filtered)), labels, rotation=90, fontsize=6)
         ax.set_ylabel("filter intervention rate % of ticks")
-        fig.tight_layout()
-        paths.append(directory / "intervention_rate.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, directory / "intervention_rate.png"))
 
         times = np.concatenate([np.asarray(r["filter"]["solve_times_us"]) for r in filtered])
         if len(times):
@@ -354,10 +357,7 @@ def write_plots(results: list[dict], directory: Path) -> list[Path]:
             ax.set_xlabel("OSQP update + solve + polish time per filtered tick (us)")
             ax.set_ylabel("ticks")
             ax.set_title(f"median {np.median(times):.0f} us, p99 {np.percentile(times, 99):.0f} us")
-            fig.tight_layout()
-            paths.append(directory / "solve_time_histogram.png")
-            fig.savefig(paths[-1], dpi=120)
-            plt.close(fig)
+            paths.append(_save(fig, directory / "solve_time_histogram.png"))
     return paths
 
 

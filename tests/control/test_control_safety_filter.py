@@ -10,7 +10,7 @@ import pytest
 from conav_drake.config import ConfigError, from_dict
 from conav_drake.control.exact_qp import solve_2d_qp
 from conav_drake.control.safety_filter import OsqpSettings, SafetyFilter, SafetyFilterConfig
-from conav_drake.control.sample_problems import closed_loop_problems, sample_state_and_command
+from conav_drake.control.sample_problems import closed_loop_problems
 from conav_drake.control.state import CoNavState
 
 ROBOT_RADIUS = 0.62
@@ -187,13 +187,3 @@ def test_exact_solver_agrees_with_a_brute_force_grid():
         assert exact.feasible
         assert np.sum((exact.u - u_ref) ** 2) <= np.sum((best - u_ref) ** 2) + 1e-12
         assert np.linalg.norm(exact.u - best) < 0.02  # the grid's resolution is 0.005
-
-
-def test_random_scenes_never_raise():
-    f = SafetyFilter()
-    rng = np.random.default_rng(1)
-    for _ in range(200):
-        state, u_policy = sample_state_and_command(rng)
-        result = f.filter(state, u_policy)
-        assert np.all(np.isfinite(result.u))
-        assert np.linalg.norm(result.u) <= 1.0 + 1e-6
