@@ -1,0 +1,190 @@
+"""CrowdGenerator: the fast world's crowd moving pedestrians through the Drake scene.
+
+The crowd model is the fast world's own (`CoNavWorld.crowd_velocities`, ORCA or social force,
+with its goal changes), run on a one-episode world kept in this system's abstract state. Every
+control tick (dt, 0.25 s) it integrates the last velocities (paper Eq. 8), draws new goals where
+the world would, reads the robot and the patient from the input ports (they matter when humans
+react to the robot) and picks the next velocities. Between ticks a pedestrian moves at its
+constant velocity, so its geometry glides instead of jumping.
+
+Each pedestrian is SceneGraph geometry (not plant bodies): a torso cylinder of the human's radius
+above the legs and, by default, two legs (r = 0.06 m) that swing with the perception gait model, so
+the lidars see legs at calf height as they would see real people. The geometry has the proximity
+role for the lidars' scene slice but is filtered out of contact: outcomes are decided by the
+EpisodeMonitor from distances, as in the fast world.
+
+Ports
+- input  `robot_state` (4,): robot x, y, vx, vy in the world
+- input  `patient_state` (4,): the patient's hands x, y, vx, vy
+- output `human_states` (4 N,): per human x, y, vx, vy at the current time (absent humans: 0)
+- output `human_poses`: FramePoseVector for SceneGraph's pose port of this system's source
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Literal
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    Cylinder,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    GeometrySet,
+    IllustrationProperties,
+    MakePhongIllustrationProperties,
+    PerceptionProperties,
+    ProximityProperties,
+    Rgba,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import BodyIndex
+from pydrake.systems.framework import LeafSystem
+
+from conav_drake import platform
+from conav_drake.perception.synthetic import gait_leg_offsets
+from conav_drake.world.world import CoNavWorld
+
+HUMAN_HEIGHT_M = 1.75
+LEG_TOP_M = 0.80
+STEP_LENGTH_M = 0.65  # a typical adult step; sets the legs' phase from the distance walked
+_HIDDEN = RigidTransform([0.0, 0.0, -50.0])  # where absent humans' geometry waits
+
+
+class CrowdGenerator(LeafSystem):
+    def __init__(
+        self,
+        world: CoNavWorld,
+        scene_graph: SceneGraph,
+        plant=None,
+        geometry: Literal["legs", "cylinder"] = "legs",
+    ):
+        super().__init__()
+        if world.num_envs != 1:
+            raise ValueError(f"world: the Drake diagram runs one episode at a time, got num_envs={world.num_envs}")
+        if geometry not in ("legs", "cylinder"):
+            raise ValueError(f"geometry: must be 'legs' or 'cylinder', got {geometry!r}")
+        self._dt = world.config.dt_s
+        self._legs = geometry == "legs"
+        self._humans = world.config.humans
+        self._present = world.human_present[0].copy()
+        self._radius = world.human_radius[0].copy()
+        self._source_id = scene_graph.RegisterSource("crowd")
+        self._frames = self._register_geometry(scene_graph, plant)
+
+        self.DeclareVectorInputPort("robot_state", 4)
+        self.DeclareVectorInputPort("patient_state", 4)
+        self._world = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(world)))
+        # Last tick: time, and per human the distance walked (sets the gait phase).
+        self._tick_time = self.DeclareDiscreteState(1)
+        self._walked = self.DeclareDiscreteState(self._humans)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._tick)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: tick now
+        self.DeclareVectorOutputPort("human_states", 4 * self._humans, self._calc_states)
+        self.DeclareAbstractOutputPort("human_poses", lambda: AbstractValue.Make(FramePoseVector()), self._calc_poses)
+
+    @property
+    def source_id(self):
+        return self._source_id
+
+    @property
+    def human_radii(self) -> np.ndarray:
+        return self._radius.copy()
+
+    @property
+    def human_present(self) -> np.ndarray:
+        return self._present.copy()
+
+    def world(self, context) -> CoNavWorld:
+        """The episode's world as this context holds it (read only)."""
+        return context.get_abstract_state(int(self._world)).get_value()
+
+    # --------------------------------------------------------------------------- geometry
+    def _register_geometry(self, scene_graph: SceneGraph, plant) -> list[tuple]:
+        frames = []
+        illustration = MakePhongIllustrationProperties(np.array([0.35, 0.55, 0.35, 1.0]))
+        for i in range(self._humans):
+            body = scene_graph.RegisterFrame(self._source_id, GeometryFrame(f"human_{i}"))
+            torso_length = HUMAN_HEIGHT_M - (LEG_TOP_M if self._legs else 0.0)
+            torso = Cylinder(float(self._radius[i]), torso_length)
+            self._add(scene_graph, body, torso, f"human_{i}_torso", RigidTransform([0, 0, HUMAN_HEIGHT_M - torso_length / 2]), illustration)
+            legs = []
+            if self._legs:
+                for side in ("left", "right"):
+                    leg = scene_graph.RegisterFrame(self._source_id, GeometryFrame(f"human_{i}_{side}_leg"))
+                    shape = Cylinder(platform.PATIENT_LEG_RADIUS_M, LEG_TOP_M)
+                    self._add(scene_graph, leg, shape, f"human_{i}_{side}_leg", RigidTransform([0, 0, LEG_TOP_M / 2]), illustration)
+                    legs.append(leg)
+            frames.append((body, *legs))
+        crowd = GeometrySet([frame for group in frames for frame in group])
+        declaration = CollisionFilterDeclaration().ExcludeWithin(crowd)
+        if plant is not None:
+            bodies = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())]
+            declaration.ExcludeBetween(crowd, plant.CollectRegisteredGeometries(bodies))
+        scene_graph.collision_filter_manager().Apply(declaration)
+        return frames
+
+    def _add(self, scene_graph, frame, shape, name, pose, illustration: IllustrationProperties) -> None:
+        geometry = scene_graph.RegisterGeometry(self._source_id, frame, GeometryInstance(pose, shape, name))
+        scene_graph.AssignRole(self._source_id, geometry, ProximityProperties())
+        scene_graph.AssignRole(self._source_id, geometry, illustration)
+        perception = PerceptionProperties()
+        perception.AddProperty("phong", "diffuse", Rgba(0.35, 0.55, 0.35, 1.0))
+        scene_graph.AssignRole(self._source_id, geometry, perception)
+
+    # ------------------------------------------------------------------------------ update
+    def _tick(self, context, state) -> None:
+        world: CoNavWorld = state.get_mutable_abstract_state(int(self._world)).get_value()
+        dt = self._dt
+        walked = state.get_mutable_discrete_state(self._walked)
+        if context.get_time() > 0.5 * dt:  # not on the first tick: nothing has moved yet
+            walked.set_value(walked.get_value() + np.linalg.norm(world.human_velocity[0], axis=-1) * dt)
+            world.human_position = world.human_position + dt * world.human_velocity
+            world.steps += 1
+            world.update_human_goals()
+        robot = self.get_input_port(0).Eval(context)
+        patient = self.get_input_port(1).Eval(context)
+        world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
+        world.patient_position[0], world.patient_velocity[0] = patient[:2], patient[2:]
+        world.human_velocity = world.crowd_velocities()
+        state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
+
+    def _now(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (N, 2), velocities (N, 2) and walked distances (N,) at the context's time."""
+        world = self.world(context)
+        elapsed = context.get_time() - context.get_discrete_state(self._tick_time).get_value()[0]
+        velocity = world.human_velocity[0]
+        position = world.human_position[0] + elapsed * velocity
+        walked = context.get_discrete_state(self._walked).get_value() + elapsed * np.linalg.norm(velocity, axis=-1)
+        return position, velocity, walked
+
+    def _calc_states(self, context, output) -> None:
+        position, velocity, _ = self._now(context)
+        states = np.where(self._present[:, None], np.hstack([position, velocity]), 0.0)
+        output.SetFromVector(states.reshape(-1))
+
+    def _calc_poses(self, context, output) -> None:
+        position, velocity, walked = self._now(context)
+        poses = output.get_mutable_value()
+        poses.clear()
+        speed = np.linalg.norm(velocity, axis=-1)
+        heading = np.arctan2(velocity[:, 1], velocity[:, 0])
+        offsets = gait_leg_offsets(walked / STEP_LENGTH_M, np.where(speed > 0.05, STEP_LENGTH_M, 0.0))
+        for i, frames in enumerate(self._frames):
+            if not self._present[i]:
+                for frame in frames:
+                    poses.set_value(frame, _HIDDEN)
+                continue
+            poses.set_value(frames[0], RigidTransform([*position[i], 0.0]))
+            forward = np.array([np.cos(heading[i]), np.sin(heading[i])])
+            left = np.array([-forward[1], forward[0]])
+            for j, frame in enumerate(frames[1:]):
+                side = platform.PATIENT_HIP_HALF_WIDTH_M * (1.0 if j == 0 else -1.0)
+                # The leg offset at the hip scales down to where the lidar cuts the leg.
+                along = offsets[i, j] * (1.0 - platform.LIDAR_HEIGHT_M / platform.PATIENT_HIP_HEIGHT_M)
+                xy = position[i] + along * forward + side * left
+                poses.set_value(frame, RigidTransform([*xy, 0.0]))

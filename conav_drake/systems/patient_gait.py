@@ -1,0 +1,121 @@
+"""PatientGait: walks the patient body of the plant with the fast world's patient model.
+
+Every control tick (dt) it asks `conav_drake.world.patients.patient_velocity` (the `coupled` or
+the `paper` model, with its lag, gait fluctuation and pauses) for the hands' velocity over the next
+tick, given the robot's velocity and where the handle and the hands are now, and holds it (Eq. 8's
+constant velocity over dt). The pelvis translates with the hands (they are rigidly attached), its
+yaw is steered to the robot's heading so the hands stay in front of it, and the hips follow the
+perception gait model's leg offsets for the distance walked, so the rear lidar sees two legs in
+alternating stance and swing.
+
+Ports
+- input  `robot_velocity` (2,): the base's velocity in the world (measured)
+- input  `body_poses`: the plant's body poses (handle, hands and pelvis)
+- output `desired_state` (10,): [q_d, v_d] for the patient instance's PD actuators
+  (x, y, yaw, left hip, right hip); the planar positions are unused (p = 0 gains)
+- output `patient_state` (4,): hands x, y and the commanded hands velocity
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import LeafSystem
+
+from conav_drake import platform
+from conav_drake.perception.synthetic import gait_leg_offsets
+from conav_drake.robot import PatientModel, RobotModel
+from conav_drake.world.config import PatientConfig
+from conav_drake.world.patients import PatientState, patient_velocity
+
+STEP_LENGTH_M = 0.55  # a patient's short step (slower than the crowd's 0.65 m)
+YAW_GAIN_PER_S = 2.0
+
+
+def _planar(transform: RigidTransform) -> tuple[np.ndarray, float]:
+    x_axis = transform.rotation().col(0)
+    return transform.translation()[:2], math.atan2(x_axis[1], x_axis[0])
+
+
+class PatientGait(LeafSystem):
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        robot: RobotModel,
+        patient: PatientModel,
+        config: PatientConfig,
+        dt: float,
+        seed: int = 0,
+    ):
+        super().__init__()
+        if dt <= 0:
+            raise ValueError(f"dt: must be > 0, got {dt}")
+        self._config = config
+        self._dt = dt
+        self._handle = (robot.handle_frame.body().index(), robot.handle_frame.GetFixedPoseInBodyFrame())
+        self._base = robot.base_body.index()
+        self._hands = (patient.hands_frame.body().index(), patient.hands_frame.GetFixedPoseInBodyFrame())
+        self._pelvis = patient.pelvis_body.index()
+
+        self.DeclareVectorInputPort("robot_velocity", 2)
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._model_state = self.DeclareAbstractState(
+            AbstractValue.Make((PatientState.zeros(1, config), np.random.default_rng(seed)))
+        )
+        # Commanded hands velocity, distance walked at the last tick and that tick's time.
+        self._velocity = self.DeclareDiscreteState(2)
+        self._walked = self.DeclareDiscreteState(1)
+        self._tick_time = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(dt, 0.0, self._tick)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: tick now
+        self.DeclareVectorOutputPort("desired_state", 10, self._calc_desired_state)
+        self.DeclareVectorOutputPort("patient_state", 4, self._calc_patient_state)
+
+    def _pose(self, poses, body_and_offset) -> RigidTransform:
+        body, offset = body_and_offset
+        return poses[int(body)] @ offset
+
+    def _tick(self, context, state) -> None:
+        poses = self.get_input_port(1).Eval(context)
+        handle = self._pose(poses, self._handle).translation()[:2]
+        hands = self._pose(poses, self._hands).translation()[:2]
+        robot_velocity = self.get_input_port(0).Eval(context)
+        model_state, rng = state.get_mutable_abstract_state(int(self._model_state)).get_value()
+        walked = state.get_mutable_discrete_state(self._walked)
+        previous = state.get_discrete_state().get_vector(int(self._velocity)).get_value()
+        walked.set_value(walked.get_value() + np.linalg.norm(previous) * self._dt)
+        velocity = patient_velocity(
+            self._config, model_state, rng, robot_velocity[None], hands[None], handle[None], self._dt
+        )[0]
+        state.get_mutable_discrete_state(self._velocity).set_value(velocity)
+        state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
+
+    def _walked_now(self, context) -> float:
+        elapsed = context.get_time() - context.get_discrete_state(self._tick_time).get_value()[0]
+        speed = float(np.linalg.norm(context.get_discrete_state(self._velocity).get_value()))
+        return float(context.get_discrete_state(self._walked).get_value()[0]) + speed * elapsed
+
+    def _calc_desired_state(self, context, output) -> None:
+        poses = self.get_input_port(1).Eval(context)
+        _, heading = _planar(poses[int(self._base)])
+        _, yaw = _planar(poses[int(self._pelvis)])
+        velocity = context.get_discrete_state(self._velocity).get_value()
+        speed = float(np.linalg.norm(velocity))
+        step = STEP_LENGTH_M if speed > 0.05 else 0.0
+        offsets = gait_leg_offsets(np.array(self._walked_now(context) / STEP_LENGTH_M), np.array(step))
+        hips = np.arctan2(offsets, platform.PATIENT_HIP_HEIGHT_M)
+        # A foot ahead of the pelvis is a negative pitch about the patient's +y (left) axis.
+        hips = -hips
+        yaw_error = math.remainder(heading - yaw, 2 * math.pi)
+        # Hip rate targets are zero: the stiff PD tracks the slowly varying angle with a small lag.
+        output.SetFromVector([0.0, 0.0, 0.0, hips[0], hips[1], velocity[0], velocity[1], YAW_GAIN_PER_S * yaw_error, 0.0, 0.0])
+
+    def _calc_patient_state(self, context, output) -> None:
+        poses = self.get_input_port(1).Eval(context)
+        hands = self._pose(poses, self._hands).translation()[:2]
+        output.SetFromVector([*hands, *context.get_discrete_state(self._velocity).get_value()])
+
