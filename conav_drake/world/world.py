@@ -121,7 +121,7 @@ class CoNavWorld:
             self._next_episode_id = 0
         self._reset_rows(np.arange(self.num_envs))
         self._needs_reset = False
-        return self._observe(np.arange(self.num_envs), reset=True)
+        return self.observe(np.arange(self.num_envs), reset=True)
 
     def _reset_rows(self, rows: np.ndarray) -> None:
         config, rng = self.config, self.rng
@@ -312,7 +312,7 @@ class CoNavWorld:
         self.update_human_goals()
 
         all_rows = np.arange(self.num_envs)
-        obs = self._observe(all_rows, reset=False)
+        obs = self.observe(all_rows, reset=False)
         ended = outcome != RUNNING
         info = {"outcome": outcome, "episode_id": self.episode_id.copy()}
         if ended.any():
@@ -329,7 +329,7 @@ class CoNavWorld:
                 _final_obs=ended.copy(),
             )
             self._reset_rows(rows)
-            fresh = self._observe(rows, reset=True)
+            fresh = self.observe(rows, reset=True)
             for key in obs:
                 obs[key][rows] = fresh[key]
         terminated = ended & (outcome != OUTCOME_NAMES.index("timeout"))
@@ -353,7 +353,8 @@ class CoNavWorld:
         inside = np.arccos(np.clip(cos_angle, -1.0, 1.0)) <= np.radians(obs_config.fov_deg) / 2
         return inside & self.human_present[rows]
 
-    def _observe(self, rows: np.ndarray, reset: bool) -> dict[str, np.ndarray]:
+    def observe(self, rows: np.ndarray, reset: bool) -> dict[str, np.ndarray]:
+        """The observation of episodes `rows`; `reset` marks their first step (no belief coasting)."""
         config = self.config
         obs_config = config.observation
         visible = self.visible(rows)

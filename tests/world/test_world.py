@@ -94,12 +94,12 @@ def test_unseen_humans_as_in_dsrnn():
     world.human_position[0, 0] = [-3.0, 0.0]  # behind: never seen
     world.human_velocity[0, 0] = [0.5, 0.0]
     world.last_seen[:] = [15.0, 15.0, 0.0, 0.0]
-    obs = world._observe(np.array([0]), reset=False)
+    obs = world.observe(np.array([0]), reset=False)
     np.testing.assert_allclose(obs["spatial_edges"][0, 0], [15.0, 15.0])
     world.human_position[0, 0] = [3.0, 0.0]  # in view: seen exactly
-    world._observe(np.array([0]), reset=False)
+    world.observe(np.array([0]), reset=False)
     world.human_position[0, 0] = [-3.0, 0.0]  # out of view again: extrapolated at the last velocity
-    obs = world._observe(np.array([0]), reset=False)
+    obs = world.observe(np.array([0]), reset=False)
     np.testing.assert_allclose(obs["spatial_edges"][0, 0], [3.0 + 0.25 * 0.5, 0.0], atol=1e-6)
 
 
