@@ -12,13 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from conav_drake.config import from_dict  # noqa: E402
+from conav_drake.config import ConfigError, from_dict  # noqa: E402
 from conav_drake.world.config import ScenarioConfig, scenario_config  # noqa: E402
 from conav_drake.world.policies import make_policy  # noqa: E402
 from conav_drake.world.world import CoNavWorld  # noqa: E402
@@ -63,7 +64,11 @@ def main() -> None:
     for batch in BATCHES:
         for humans in HUMANS:
             key = f"B{batch}_N{humans}"
-            wall[key], cpu[key] = (round(v, 1) for v in measure(args.scenario, batch, humans, args.steps))
+            try:
+                wall[key], cpu[key] = (round(v, 1) for v in measure(args.scenario, batch, humans, args.steps))
+            except ConfigError as error:  # e.g. 50 humans do not fit the corridor
+                wall[key] = cpu[key] = None
+                print(f"{key}: {error}", file=sys.stderr)
     # On a shared machine wall-clock rates drop when other processes compete for the core; the
     # CPU-time rate is what one core delivers to this process.
     print(json.dumps({"env_steps_per_s": wall, "env_steps_per_cpu_s": cpu, "scenario": args.scenario, "steps": args.steps,

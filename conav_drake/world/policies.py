@@ -70,7 +70,12 @@ class OrcaPolicy:
         visible = observation["visible_mask"].astype(bool)
         position = np.concatenate([w.robot_position[:, None], w.human_position], axis=1)
         velocity = np.concatenate([w.robot_velocity[:, None], w.human_velocity], axis=1)
-        radius = np.concatenate([np.full((b, 1), config.robot.radius_m), w.human_radius], axis=1) + 0.01 + crowd.safety_space
+        # The robot keeps the reward's static margin (a d_o < 0.3 m would end the episode) and the
+        # humans keep DS-RNN's safety space; ORCA has one radius per agent, so the robot's covers both.
+        robot_pad = max(crowd.safety_space, config.reward.static_distance_m)
+        radius = np.concatenate(
+            [np.full((b, 1), config.robot.radius_m + robot_pad), w.human_radius + crowd.safety_space], axis=1
+        ) + 0.01
         max_speed = np.concatenate([np.full((b, 1), config.robot.max_speed_mps), w.human_speed], axis=1)
         pref = np.zeros_like(position)
         pref[:, 0] = _goal_velocity(observation, config.robot.max_speed_mps, config.dt_s)

@@ -316,9 +316,10 @@ def place_humans(
     rows_all = np.arange(n)
     for i in range(count):
         todo = rows_all[present[:, i] & ~jammed]
-        # One round of candidates first; where none fits, all remaining rounds in one draw
-        # (the same candidates as drawing them round by round, at two numpy passes).
-        for batch in (k, k * (config.placement_rounds - 1)):
+        # One round of candidates first; where none fits, 7 more rounds at once, then all the
+        # rest at once: few numpy passes, and the big draw only where a spot is hard to find.
+        rounds = config.placement_rounds
+        for batch in (k, k * min(7, rounds - 1), k * max(rounds - 8, 0)):
             if len(todo) == 0 or batch == 0:
                 break
             cand_start, cand_goal = layout.human_candidates(rng, speed[todo, i], batch)
