@@ -30,8 +30,10 @@ from conav_drake.config import ConfigError, check_positive, check_range
 class GaitEkfConfig:
     """Noise levels and track management of the gait EKF."""
 
-    acceleration_std_mps2: float = 1.0  # white-acceleration process noise of the patient
-    midpoint_std_m: float = 0.05  # leg midpoint vs pelvis: detector error + gait sway
+    # The two noise levels below were tuned for NEES consistency on the validation split
+    # (bench/perception_ekf_tuning.py); a patient who starts and stops abruptly needs more.
+    acceleration_std_mps2: float = 0.05  # white-acceleration process noise of the patient
+    midpoint_std_m: float = 0.015  # leg midpoint vs pelvis: detector error + gait sway
     single_leg_std_m: float = 0.2  # one leg alone: the other may be half a step away
     odometry_translation_std_m: float = 0.005  # per scan
     odometry_rotation_std_rad: float = 0.005  # per scan

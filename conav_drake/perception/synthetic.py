@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from conav_drake import platform
-from conav_drake.config import check_positive, check_range
+from conav_drake.config import ConfigError, check_positive, check_range
 from conav_drake.perception.frames import compose, inverse_pose, transform_points
 from conav_drake.perception.grid import GridConfig
 from conav_drake.perception.lidar import REAR_MOUNT, LidarModel, simulate_scans
@@ -275,8 +275,12 @@ def _other_people(config: SceneConfig, rng, batch: int, times, path, patient_hea
     return legs, radius, exists
 
 
-def simulate_episodes(config: SceneConfig, batch: int, steps: int, seed: int) -> Episodes:
-    """B episodes of T rear scans, all randomness from `seed`."""
+def simulate_episodes(config: SceneConfig, batch: int, steps: int, seed: int, patient_hidden=None) -> Episodes:
+    """B episodes of T rear scans, all randomness from `seed`.
+
+    patient_hidden (B, T) bool, optional: scans in which the patient's legs return nothing (fully
+    occluded); everything else, including the random draws, is unchanged.
+    """
     check_range("batch", batch, 1, None)
     check_range("steps", steps, 1, None)
     rng = np.random.default_rng(seed)
@@ -317,6 +321,11 @@ def simulate_episodes(config: SceneConfig, batch: int, steps: int, seed: int) ->
                 & (np.abs(legs_in_robot[..., 1]) <= platform.BASE_WIDTH_M / 2 + margin))
     near_patient = np.linalg.norm(legs_world - pelvis[:, :, None, :], axis=-1) < platform.PATIENT_BODY_RADIUS_M
     leg_present = leg_exists[:, None, :] & ~((in_robot | near_patient) & (leg_person[None, None, :] > 0))
+    if patient_hidden is not None:
+        patient_hidden = np.asarray(patient_hidden, dtype=bool)
+        if patient_hidden.shape != (batch, steps):
+            raise ConfigError(f"patient_hidden: must have shape ({batch}, {steps}), got {patient_hidden.shape}")
+        leg_present = leg_present & ~(patient_hidden[..., None] & (leg_person[None, None, :] == 0))
     leg_circles = np.concatenate([legs_world, np.broadcast_to(leg_radius[:, None, :, None], legs_world.shape[:3] + (1,))], -1)
     circles = np.concatenate([leg_circles, np.broadcast_to(clutter[:, None], (batch, steps) + clutter.shape[1:])], 2)
     circle_mask = np.concatenate([leg_present,
