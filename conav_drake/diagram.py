@@ -1,173 +1,337 @@
-"""Diagram builders.
+"""The co-navigation Diagram, built from one typed config (DESIGN.md's data flow).
 
-`make_scripted_walk_diagram` drives the co-navigation plant open loop: the base follows a
-speed-limited polyline through its velocity-controlled joints and the patient walks the same
-velocity profile with a gait, hands on the handle. It checks the plant, the actuation and the
-contact geometry end to end; the closed loop (perception, policy, safety filter) builds on it.
+    crowd generator ─humans─► scene ─► rear/front PlanarLidar ─► leg detector ─► gait EKF ─┐
+    plant (Ridgeback + Panda, patient) ◄── base velocity ◄── safety stop ◄── OSQP filter ◄── policy
+    patient gait ◄── robot velocity                       episode monitor (ends the episode)
+
+An episode is one fast-world episode (`CoNavWorld`, B = 1, reset with the config's seed): its robot
+start and goal, static obstacles, crowd and patient model are the fast world's, run in Drake with
+the plant, the lidars and (with `perception: "ekf"`) the perception chain in the loop instead of
+ground truth. Control ticks every dt (0.25 s); within a tick the stages run in data-flow order,
+1 ms apart (lidar, detector, EKF, policy, filter, stop), so a command never waits a whole tick
+for its inputs; the base and the patient follow their commands through the plant's PD actuators.
+
+`CoNavDiagramConfig` is loaded with Drake's `yaml_load_typed` (an unknown field is an error naming
+it) and embeds Drake's MultibodyPlantConfig and SimulatorConfig.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
+from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import Simulator
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource, VectorLogSink
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.primitives import MatrixGain, VectorLogSink
 
-from conav_drake import platform
-from conav_drake.config import ConfigError, check_positive, check_range
+from conav_drake.config import ConfigError
 from conav_drake.robot import (
     ActuationConfig,
-    PatientModel,
-    RobotModel,
-    add_co_navigation_plant,
-    frame_pose,
-    planar_pose,
+    add_patient,
+    add_robot,
+    exclude_robot_self_collisions,
     set_default_start_state,
 )
-from conav_drake.trajectory import hip_pitch_angles, trapezoidal_polyline
+from conav_drake.scene import add_static_obstacles
+
+CHOICES = {
+    "perception": ("ground_truth", "ekf"),
+    "crowd_geometry": ("legs", "cylinder"),
+}
+STAGE_OFFSET_S = 0.001  # between consecutive pipeline stages within a control tick
 
 
 @dataclasses.dataclass
-class ScriptedWalkConfig:
-    """An open-loop walk: the base's path and speed, the patient's cadence, the plant's step."""
+class CoNavDiagramConfig:
+    """Everything one co-navigation episode in Drake depends on."""
 
-    waypoints: list[tuple[float, float]] = dataclasses.field(
-        default_factory=lambda: [(0.0, 0.0), (2.0, 0.6), (4.0, 0.6), (6.0, 0.0)]
+    scenario: str = "circle_crossing"  # a built-in scenario name or a scenario YAML file
+    humans: int | None = None  # overrides the scenario's human count
+    patient_model: str | None = None  # "coupled" or "paper": overrides the scenario's
+    seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
+    policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
+    filter: bool = True  # the OSQP safety filter between the policy and the base
+    stop: bool = True  # the Fig. 8 safety stop
+    perception: str = "ekf"  # "ekf": lidar -> legs -> EKF; "ground_truth": the true patient
+    crowd_geometry: str = "legs"
+    lidar_noise: bool = True
+    lidar_period_s: float = 0.1
+    plant: MultibodyPlantConfig = dataclasses.field(
+        default_factory=lambda: MultibodyPlantConfig(time_step=0.01, discrete_contact_approximation="sap")
     )
-    max_speed_mps: float = 0.6
-    max_acceleration_mps2: float = 0.5
-    cadence_steps_per_min: float = 105.0
-    settle_time_s: float = 1.0  # simulated after arrival, to see the base come to rest
-    time_step_s: float = 0.01
-    actuation: ActuationConfig = dataclasses.field(default_factory=ActuationConfig)
+    simulator: SimulatorConfig = dataclasses.field(default_factory=SimulatorConfig)
 
     def __post_init__(self) -> None:
-        check_positive("max_speed_mps", self.max_speed_mps)
-        check_positive("max_acceleration_mps2", self.max_acceleration_mps2)
-        check_positive("cadence_steps_per_min", self.cadence_steps_per_min)
-        check_positive("time_step_s", self.time_step_s)
-        check_range("settle_time_s", self.settle_time_s, low=0.0)
-        if len(self.waypoints) < 2:
-            raise ConfigError(f"waypoints: need at least 2 waypoints, got {len(self.waypoints)}")
+        for name, allowed in CHOICES.items():
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ConfigError(f"{name}: must be one of {list(allowed)}, got {value!r}")
+        if self.patient_model not in (None, "coupled", "paper"):
+            raise ConfigError(f"patient_model: must be 'coupled', 'paper' or null, got {self.patient_model!r}")
+        if not self.lidar_period_s > 0:
+            raise ConfigError(f"lidar_period_s: must be > 0, got {self.lidar_period_s}")
+        if self.plant.time_step <= 0:
+            raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
+
+
+def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDiagramConfig:
+    """Reads a CoNavDiagramConfig YAML (Drake's typed loader), then applies keyword overrides."""
+    config = CoNavDiagramConfig()
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"config file not found: {path}")
+        try:
+            config = yaml_load_typed(filename=str(path), defaults=config)
+        except (RuntimeError, ValueError, KeyError, TypeError) as error:
+            raise ConfigError(f"{path}: {error}") from None
+    config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
+    return config
+
+
+def episode_world(config: CoNavDiagramConfig):
+    """The fast-world episode (B = 1) this config describes, reset with its seed."""
+    from conav_drake.world.config import scenario_config
+    from conav_drake.world.world import CoNavWorld
+
+    scenario = scenario_config(config.scenario, humans=config.humans)
+    if config.patient_model is not None:
+        scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=config.patient_model))
+    if config.policy in ("v2",) and not scenario.observation.lidar:
+        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+    world = CoNavWorld(scenario, 1, config.seed)
+    world.reset(seed=config.seed)
+    return world
 
 
 @dataclasses.dataclass
-class ScriptedWalk:
-    """The built diagram and the handles needed to run and inspect it."""
+class CoNavDiagram:
+    """The built Diagram and handles to its parts (valid for this diagram only)."""
 
     diagram: Diagram
-    robot: RobotModel
-    patient: PatientModel
+    config: CoNavDiagramConfig
+    world: object
     plant: object
-    state_log: VectorLogSink
-    commanded_times: np.ndarray
-    commanded_positions: np.ndarray
-    duration_s: float
+    scene_graph: object
+    robot: object
+    patient: object
+    systems: dict  # name -> LeafSystem
+    logs: dict  # name -> VectorLogSink
+    visualizer: MeshcatVisualizer | None
 
 
-def _desired_state_source(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> TrajectorySource:
-    samples = np.hstack([positions, velocities]).T
-    return TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, samples))
+def _robot_selectors(builder, plant, robot):
+    """Gains that pick [x, y, vx, vy], [yaw] and [vx, vy] from the base state [x, y, yaw, vx, vy, w]."""
+    pick_state = np.zeros((4, 6))
+    pick_state[[0, 1, 2, 3], [0, 1, 3, 4]] = 1.0
+    state = builder.AddNamedSystem("robot_state", MatrixGain(pick_state))
+    yaw = builder.AddNamedSystem("robot_yaw", MatrixGain(np.eye(6)[[2]]))
+    velocity = builder.AddNamedSystem("robot_velocity", MatrixGain(np.eye(6)[[3, 4]]))
+    for gain in (state, yaw, velocity):
+        builder.Connect(plant.get_state_output_port(robot.base_instance), gain.get_input_port())
+    return state.get_output_port(), yaw.get_output_port(), velocity.get_output_port()
 
 
-def make_scripted_walk_diagram(config: ScriptedWalkConfig) -> ScriptedWalk:
+def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> CoNavDiagram:
+    from conav_drake.control.safety_filter import SafetyFilterConfig
+    from conav_drake.control.safety_stop import SafetyStopConfig
+    from conav_drake.perception.lidar import LidarModel
+    from conav_drake.policy.runner import load_any_policy
+    from conav_drake.systems.conav_policy import CoNavPolicy
+    from conav_drake.systems.crowd_generator import CrowdGenerator
+    from conav_drake.systems.episode_monitor import EpisodeMonitor
+    from conav_drake.systems.patient_gait import PatientGait
+    from conav_drake.systems.planar_lidar import PlanarLidar
+    from conav_drake.systems.safety_filter import SafetyFilter
+    from conav_drake.systems.safety_stop import SafetyStop
+
+    world = episode_world(config)
+    scenario = world.config
+    dt = scenario.dt_s
     builder = DiagramBuilder()
-    plant_config = MultibodyPlantConfig(time_step=config.time_step_s, discrete_contact_approximation="sap")
-    plant, _, robot, patient = add_co_navigation_plant(builder, plant_config, config.actuation)
+    plant, scene_graph = AddMultibodyPlant(config.plant, builder)
+    actuation = ActuationConfig()
+    robot = add_robot(plant, actuation)
+    patient = add_patient(plant, actuation)
+    exclude_robot_self_collisions(plant, scene_graph, robot)
+    if world.layout.has_obstacles:
+        add_static_obstacles(plant, world.polygons.vertices[0], world.polygons.vertex_count[0])
+    plant.Finalize()
+    systems = {}
 
-    dt = config.time_step_s
-    times, xy, vxy = trapezoidal_polyline(
-        np.asarray(config.waypoints), config.max_speed_mps, config.max_acceleration_mps2, dt
-    )
-    # Hold the final rest state while the plant settles.
-    extra = np.arange(1, int(round(config.settle_time_s / dt)) + 1) * dt + times[-1]
-    times = np.concatenate([times, extra])
-    xy = np.vstack([xy, np.repeat(xy[-1:], len(extra), axis=0)])
-    vxy = np.vstack([vxy, np.zeros((len(extra), 2))])
-    zeros = np.zeros((len(times), 1))
+    def add(name, system):
+        system.set_name(name)
+        systems[name] = builder.AddSystem(system)
+        return systems[name]
 
-    # The base heading stays fixed: the Ridgeback drives holonomically (as the fast world does).
-    # With p = 0 gains only the velocities matter; positions are passed for completeness.
-    base = builder.AddSystem(_desired_state_source(times, np.hstack([xy, zeros]), np.hstack([vxy, zeros])))
-    base.set_name("base_velocity_command")
-    builder.Connect(base.get_output_port(), plant.get_desired_state_input_port(robot.base_instance))
+    robot_state, robot_yaw, robot_velocity = _robot_selectors(builder, plant, robot)
 
-    speeds = np.linalg.norm(vxy, axis=1)
-    hips, hip_rates = hip_pitch_angles(
-        times, speeds, platform.PATIENT_HIP_HEIGHT_M, config.cadence_steps_per_min
-    )
-    patient_q = np.hstack([xy, zeros, hips])  # planar positions unused (p = 0)
-    patient_v = np.hstack([vxy, zeros, hip_rates])
-    walker = builder.AddSystem(_desired_state_source(times, patient_q, patient_v))
-    walker.set_name("patient_gait_command")
-    builder.Connect(walker.get_output_port(), plant.get_desired_state_input_port(patient.instance))
+    crowd = add("crowd_generator", CrowdGenerator(world, scene_graph, plant, geometry=config.crowd_geometry))
+    builder.Connect(crowd.get_output_port(1), scene_graph.get_source_pose_port(crowd.source_id))
+    builder.Connect(robot_state, crowd.get_input_port(0))
 
-    log = builder.AddSystem(VectorLogSink(plant.num_multibody_states(), publish_period=dt))
-    log.set_name("state_log")
-    builder.Connect(plant.get_state_output_port(), log.get_input_port())
+    gait = add("patient_gait", PatientGait(plant, robot, patient, scenario.patient, dt, seed=config.seed))
+    builder.Connect(robot_velocity, gait.get_input_port(0))
+    builder.Connect(plant.get_body_poses_output_port(), gait.get_input_port(1))
+    builder.Connect(gait.get_output_port(0), plant.get_desired_state_input_port(patient.instance))
+    builder.Connect(gait.get_output_port(1), crowd.get_input_port(1))
+
+    lidar_model = LidarModel()
+    lidars = {}
+    for index, (name, frame) in enumerate((("rear_lidar", robot.rear_lidar_frame), ("front_lidar", robot.front_lidar_frame))):
+        lidar = add(name, PlanarLidar(
+            plant, scene_graph.model_inspector(), frame, lidar_model, config.lidar_period_s,
+            seed=config.seed * 2 + index, noisy=config.lidar_noise, excluded_bodies=robot.bodies,
+        ))
+        builder.Connect(scene_graph.get_query_output_port(), lidar.get_input_port(0))
+        builder.Connect(plant.get_body_poses_output_port(), lidar.get_input_port(1))
+        lidars[name] = lidar
+
+    if config.perception == "ekf":
+        from conav_drake.systems.gait_ekf import GaitEkf
+        from conav_drake.systems.leg_detector import LegDetector
+
+        detector = add("leg_detector", LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S))
+        builder.Connect(lidars["rear_lidar"].get_output_port(0), detector.get_input_port(0))
+        ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S))
+        builder.Connect(detector.get_output_port(0), ekf.get_input_port(0))
+        builder.Connect(plant.get_state_output_port(robot.base_instance), ekf.get_input_port(1))
+        patient_estimate = ekf.get_output_port(0)
+    else:
+        patient_estimate = gait.get_output_port(1)
+    # The policy reads the gait velocity: the last two entries of the patient estimate.
+    gait_velocity = builder.AddNamedSystem("gait_velocity", MatrixGain(np.eye(4)[[2, 3]]))
+    builder.Connect(patient_estimate, gait_velocity.get_input_port())
+
+    policy = add("conav_policy", CoNavPolicy(
+        world,
+        lambda observer: load_any_policy(config.policy, observer),
+        front_lidar_angles=lidars["front_lidar"].angles,
+        offset_s=3 * STAGE_OFFSET_S,
+    ))
+    builder.Connect(robot_state, policy.get_input_port(0))
+    builder.Connect(robot_yaw, policy.get_input_port(1))
+    builder.Connect(crowd.get_output_port(0), policy.get_input_port(2))
+    builder.Connect(gait_velocity.get_output_port(), policy.get_input_port(3))
+    if scenario.observation.lidar:
+        builder.Connect(lidars["front_lidar"].get_output_port(0), policy.get_input_port(4))
+    command = policy.get_output_port(0)
+
+    if config.filter:
+        edges = world.edges
+        used = edges.mask[0] if world.layout.has_obstacles else np.zeros(0, dtype=bool)
+        segments = np.stack([edges.start[0][used], edges.end[0][used]], axis=1) if used.any() else np.zeros((0, 2, 2))
+        safety = add("safety_filter", SafetyFilter(
+            SafetyFilterConfig(dt_s=dt, max_speed_mps=scenario.robot.max_speed_mps),
+            scenario.robot.radius_m, crowd.human_radii, crowd.human_present, segments,
+            offset_s=4 * STAGE_OFFSET_S,
+        ))
+        for port, source in enumerate((command, robot_state, robot_yaw, crowd.get_output_port(0), patient_estimate)):
+            builder.Connect(source, safety.get_input_port(port))
+        command = safety.get_output_port(0)
+    if config.stop:
+        stop = add("safety_stop", SafetyStop(SafetyStopConfig(), dt, offset_s=5 * STAGE_OFFSET_S))
+        for port, source in enumerate((command, robot_state, robot_yaw, patient_estimate)):
+            builder.Connect(source, stop.get_input_port(port))
+        command = stop.get_output_port(0)
+
+    # Base command: [q_d, v_d] with p = 0 gains, so only (vx, vy, 0) matters.
+    to_desired = np.zeros((6, 2))
+    to_desired[3, 0] = to_desired[4, 1] = 1.0
+    base_command = builder.AddNamedSystem("base_velocity_command", MatrixGain(to_desired))
+    builder.Connect(command, base_command.get_input_port())
+    builder.Connect(base_command.get_output_port(), plant.get_desired_state_input_port(robot.base_instance))
+
+    monitor = add("episode_monitor", EpisodeMonitor(world, robot, patient))
+    builder.Connect(robot_state, monitor.get_input_port(0))
+    builder.Connect(crowd.get_output_port(0), monitor.get_input_port(1))
+    builder.Connect(plant.get_body_poses_output_port(), monitor.get_input_port(2))
+
+    logs = {}
+    for name, port in (
+        ("robot_state", robot_state),
+        ("patient_estimate", patient_estimate),
+        ("human_states", crowd.get_output_port(0)),
+        ("policy_command", policy.get_output_port(0)),
+        ("command", command),
+        ("value", policy.get_output_port(1)),
+    ):
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), publish_period=dt))
+        builder.Connect(port, sink.get_input_port())
+        logs[name] = sink
+    true_patient = builder.AddNamedSystem("log_true_patient", VectorLogSink(4, publish_period=dt))
+    builder.Connect(gait.get_output_port(1), true_patient.get_input_port())
+    logs["true_patient"] = true_patient
+    if config.filter:
+        for name in ("intervened", "deviation"):
+            sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(1, publish_period=dt))
+            builder.Connect(systems["safety_filter"].GetOutputPort(name), sink.get_input_port())
+            logs[name] = sink
+
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration, publish_period=0.05)
+        )
     diagram = builder.Build()
-    diagram.set_name("scripted_walk")
-    return ScriptedWalk(diagram, robot, patient, plant, log, times, xy, float(times[-1]))
+    diagram.set_name("conav_drake")
+    return CoNavDiagram(diagram, config, world, plant, scene_graph, robot, patient, systems, logs, visualizer)
 
 
-def run_scripted_walk(config: ScriptedWalkConfig | None = None) -> dict:
-    """Builds and simulates the scripted walk; returns metrics and the logged trajectories."""
-    config = config or ScriptedWalkConfig()
-    walk = make_scripted_walk_diagram(config)
-    plant = walk.plant
-    simulator = Simulator(walk.diagram)
-    context = simulator.get_mutable_context()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    start = np.asarray(config.waypoints[0], dtype=float)
-    set_default_start_state(plant, plant_context, walk.robot, walk.patient, (start[0], start[1], 0.0), config.actuation)
-    simulator.Initialize()
-    wall_start = time.perf_counter()
-    simulator.AdvanceTo(walk.duration_s)
-    wall = time.perf_counter() - wall_start
-
-    log = walk.state_log.FindLog(context)
-    sample_times = log.sample_times()
-    states = log.data().T
-    # Replay the log through a scratch context to evaluate frame poses along the way.
-    scratch = plant.CreateDefaultContext()
-    base_xy_yaw, handle_xy, hands_xy, arm_deviation = [], [], [], []
-    support = np.asarray(platform.PANDA_SUPPORT_Q)
-    for state in states:
-        plant.SetPositionsAndVelocities(scratch, state)
-        base_xy_yaw.append(planar_pose(frame_pose(plant, scratch, walk.robot.base_frame)))
-        handle_xy.append(frame_pose(plant, scratch, walk.robot.handle_frame).translation()[:2])
-        hands_xy.append(frame_pose(plant, scratch, walk.patient.hands_frame).translation()[:2])
-        arm_deviation.append(np.max(np.abs(plant.GetPositions(scratch, walk.robot.arm_instance) - support)))
-    base_xy_yaw, handle_xy, hands_xy = map(np.asarray, (base_xy_yaw, handle_xy, hands_xy))
-    contact = np.linalg.norm(handle_xy - hands_xy, axis=1)
-    commanded = np.column_stack(
-        [np.interp(sample_times, walk.commanded_times, walk.commanded_positions[:, i]) for i in range(2)]
+def initialize_context(built: CoNavDiagram, context) -> None:
+    """The episode's start state: robot at the world's start facing its goal, patient on the handle."""
+    world = built.world
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    start = world.robot_position[0]
+    set_default_start_state(
+        built.plant, plant_context, built.robot, built.patient, (start[0], start[1], float(world.robot_heading[0]))
     )
-    tracking = np.linalg.norm(base_xy_yaw[:, :2] - commanded, axis=1)
-    path = float(np.sum(np.linalg.norm(np.diff(base_xy_yaw[:, :2], axis=0), axis=1)))
-    metrics = {
-        "simulated_time_s": float(sample_times[-1]),
-        "wall_time_s": wall,
-        "real_time_factor": float(sample_times[-1] / wall) if wall > 0 else float("inf"),
-        "path_length_m": path,
-        "final_position_error_m": float(np.linalg.norm(base_xy_yaw[-1, :2] - np.asarray(config.waypoints[-1]))),
-        "max_tracking_error_m": float(tracking.max()),
-        "max_base_yaw_drift_rad": float(np.max(np.abs(base_xy_yaw[:, 2]))),
-        "max_arm_deviation_rad": float(max(arm_deviation)),
-        "max_handle_to_hands_m": float(contact.max()),
-        "contact_kept": bool(contact.max() <= platform.CONTACT_DISTANCE_M),
-    }
-    return {
-        "metrics": metrics,
-        "times": sample_times,
-        "base": base_xy_yaw,
-        "handle": handle_xy,
-        "hands": hands_xy,
-        "commanded": commanded,
-        "contact_distance": contact,
-    }
+
+
+def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> dict:
+    """Builds and simulates one episode; returns its metrics and logged trajectories."""
+    built = make_conav_diagram(config, meshcat)
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(config.simulator, simulator)
+    context = simulator.get_mutable_context()
+    initialize_context(built, context)
+    monitor = built.systems["episode_monitor"]
+    simulator.set_monitor(monitor.simulator_monitor())
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
+    simulator.Initialize()
+    horizon = (built.world.config.max_steps + 1) * built.world.config.dt_s
+    wall = time.perf_counter()
+    simulator.AdvanceTo(horizon)
+    wall = time.perf_counter() - wall
+    if built.visualizer is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+    monitor_context = monitor.GetMyContextFromRoot(context)
+    metrics = monitor.metrics(monitor_context)
+    logs = {name: sink.FindLog(context) for name, sink in built.logs.items()}
+    interventions = int(np.sum(logs["intervened"].data())) if "intervened" in logs else 0
+    sim_time = context.get_time()
+    metrics.update(
+        filter_interventions=interventions,
+        simulated_time_s=sim_time,
+        wall_time_s=wall,
+        real_time_factor=sim_time / wall if wall > 0 else math.inf,
+        tick_latency_ms=_tick_latencies(built),
+    )
+    return {"metrics": metrics, "logs": logs, "built": built, "context": context}
+
+
+def _tick_latencies(built: CoNavDiagram) -> dict:
+    """Wall time per control tick of the sensing-to-command chain (systems that record it)."""
+    names = ("rear_lidar", "leg_detector", "gait_ekf", "conav_policy", "safety_filter", "safety_stop")
+    per_stage = {n: np.asarray(built.systems[n].tick_seconds) for n in names if n in built.systems and hasattr(built.systems[n], "tick_seconds")}
+    if not per_stage:
+        return {}
+    return {name: float(np.percentile(values, 99) * 1e3) for name, values in per_stage.items() if len(values)}

@@ -27,7 +27,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from conav_drake.config import load_yaml
-    from conav_drake.diagram import ScriptedWalkConfig, run_scripted_walk
+    from conav_drake.scripted_walk import ScriptedWalkConfig, run_scripted_walk
     from conav_drake.plots import plot_walk
 
     config = load_yaml(ScriptedWalkConfig, args.config) if args.config else ScriptedWalkConfig()

@@ -25,6 +25,7 @@ from pydrake.systems.framework import LeafSystem
 from conav_drake.perception.lidar import LidarModel
 from conav_drake.perception.raycast import cast_rays
 from conav_drake.systems.scene_slice import SceneSlicer, collision_geometries_of
+from conav_drake.systems.timing import timed
 
 
 class PlanarLidar(LeafSystem):
@@ -74,6 +75,7 @@ class PlanarLidar(LeafSystem):
         body_poses = self.get_input_port(1).Eval(context)
         return body_poses[int(self._body_index)] @ self._X_BL
 
+    @timed
     def _scan(self, context, state) -> None:
         query = self.get_input_port(0).Eval(context)
         X_WL = self.lidar_pose_in_world(context)

@@ -1,0 +1,99 @@
+"""Running trained networks as policies of the fast world's protocol (conav_drake.world.policies).
+
+`LearnedPolicy` wraps a `CoNavNetwork`: it keeps the recurrent state of B episodes, returns the
+deterministic mean action (as DS-RNN's test does) and keeps the critic's value and the attention
+weights of the last call for logging. `load_any_policy` resolves what a user types after
+`--policy`: a scripted policy's name, a shipped model name (v1, v2, dsrnn: models/policies/) or a
+checkpoint path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from conav_drake.config import ConfigError
+from conav_drake.policy.checkpoint import load_policy
+from conav_drake.policy.network import OBSERVATION_KEYS, CoNavNetwork, reset_hidden
+
+SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
+SHIPPED_MODELS = ("v1", "v2", "dsrnn")
+
+
+class LearnedPolicy:
+    """A recurrent network as a `Policy`: __call__(observation) -> (B, 2), reset(done)."""
+
+    def __init__(self, network: CoNavNetwork, num_envs: int, max_humans: int, deterministic: bool = True, seed: int = 0):
+        self.network = network.eval()
+        self.keys = OBSERVATION_KEYS[network.config.variant]
+        self.deterministic = deterministic
+        self.generator = torch.Generator().manual_seed(seed)
+        self.hidden = network.initial_hidden(num_envs, max_humans)
+        self.last_value = np.zeros(num_envs)
+        self.last_attention = np.zeros((num_envs, 0))
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        missing = [key for key in self.keys if key not in observation]
+        if missing:
+            raise ConfigError(
+                f"observation: the {self.network.config.variant} policy needs {missing}; "
+                "for v2 enable the scenario's observation.lidar"
+            )
+        obs = {key: torch.as_tensor(observation[key]) for key in self.keys}
+        with torch.no_grad():
+            out = self.network(obs, self.hidden)
+        self.hidden = out.hidden
+        self.last_value = out.value.numpy().astype(float)
+        self.last_attention = out.attention.numpy().astype(float)
+        action = out.mean
+        if not self.deterministic:
+            action = action + out.log_std.exp() * torch.randn(action.shape, generator=self.generator)
+        return action.numpy().astype(float)
+
+    def reset(self, done: np.ndarray) -> None:
+        self.hidden = reset_hidden(self.hidden, torch.as_tensor(np.asarray(done, dtype=bool)))
+
+
+def checkpoint_path(name_or_path: str) -> Path:
+    """The checkpoint a `--policy` value names: a shipped model or a file path."""
+    if name_or_path in SHIPPED_MODELS:
+        path = SHIPPED_POLICIES_DIR / f"{name_or_path}.safetensors"
+        if not path.is_file():
+            raise ConfigError(f"policy: no shipped {name_or_path} checkpoint at {path} (train one with `conav train`)")
+        return path
+    path = Path(name_or_path)
+    if path.suffix != ".safetensors":
+        raise ConfigError(
+            f"policy: {name_or_path!r} is neither a scripted policy, one of {list(SHIPPED_MODELS)}, "
+            "nor a .safetensors checkpoint"
+        )
+    return path
+
+
+def load_any_policy(name_or_path: str, world, deterministic: bool = True):
+    """A scripted policy by name, or a learned one from a shipped name or checkpoint path."""
+    from conav_drake.world.policies import SCRIPTED_POLICIES, make_policy
+
+    if name_or_path in SCRIPTED_POLICIES:
+        return make_policy(name_or_path, world)
+    path = checkpoint_path(name_or_path)
+    network, _ = load_policy(path)
+    check_compatible(network, world.single_observation_space, str(path))
+    return LearnedPolicy(network, world.num_envs, world.config.humans, deterministic=deterministic)
+
+
+def check_compatible(network: CoNavNetwork, observation_space, source: str) -> None:
+    """Raises ConfigError if the world's observations do not fit the network's inputs."""
+    config = network.config
+    spaces = observation_space.spaces
+    sizes = {"robot_node": config.robot_node_size, "robot_temporal_edge": config.robot_temporal_edge_size}
+    if config.uses_lidar:
+        if "lidar" not in spaces:
+            raise ConfigError(f"{source}: a v2 policy needs the lidar observation (scenario observation.lidar: true)")
+        sizes["lidar"] = config.lidar_beams
+    for key, size in sizes.items():
+        got = spaces[key].shape[0]
+        if got != size:
+            raise ConfigError(f"{source}: the policy expects {key} of size {size}, the scenario gives {got}")

@@ -1,0 +1,104 @@
+"""SafetyFilter: projects the policy's velocity onto the collision and contact constraints (OSQP).
+
+A thin wrapper over `conav_drake.control.safety_filter.SafetyFilter`: each control tick it builds
+the filter's `CoNavState` from its ports (robot, crowd, the patient estimate) and the episode's
+static map, solves, and holds the result. The OSQP problem lives in the context's abstract state,
+so warm starts carry from tick to tick within one simulation.
+
+Ports
+- input  `policy_command` (2,): the policy's velocity
+- input  `robot_state` (4,): x, y, vx, vy
+- input  `robot_yaw` (1,)
+- input  `human_states` (4 N,): the crowd
+- input  `patient_estimate` (4,): hands x, y, vx, vy; NaN position when there is no estimate
+- output `velocity_command` (2,): the filtered velocity
+- output `intervened` (1,): 1 when the filter changed the command at the last tick
+- output `deviation` (1,): |u - u_policy| at the last tick, m/s
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from conav_drake.control.safety_filter import SafetyFilter as OsqpSafetyFilter
+from conav_drake.control.safety_filter import SafetyFilterConfig
+from conav_drake.control.state import CoNavState
+from conav_drake.systems.timing import timed
+
+
+class _Solver:
+    """Holds the OSQP problem in the context. OSQP workspaces cannot be copied, so a copied
+    context (Simulator, CreateDefaultContext) starts a fresh problem: only the warm start is lost."""
+
+    def __init__(self, config: SafetyFilterConfig):
+        self.config = config
+        self.filter = OsqpSafetyFilter(config)
+
+    def __deepcopy__(self, memo):
+        return _Solver(self.config)
+
+
+class SafetyFilter(LeafSystem):
+    def __init__(
+        self,
+        config: SafetyFilterConfig,
+        robot_radius: float,
+        human_radii: np.ndarray,
+        human_present: np.ndarray,
+        obstacle_segments: np.ndarray,
+        offset_s: float = 0.0,
+    ):
+        super().__init__()
+        self._config = config
+        self._robot_radius = float(robot_radius)
+        self._radii = np.asarray(human_radii, dtype=float)
+        self._present = np.asarray(human_present, dtype=bool)
+        self._segments = np.asarray(obstacle_segments, dtype=float).reshape(-1, 2, 2)
+        humans = len(self._radii)
+        self.DeclareVectorInputPort("policy_command", 2)
+        self.DeclareVectorInputPort("robot_state", 4)
+        self.DeclareVectorInputPort("robot_yaw", 1)
+        self.DeclareVectorInputPort("human_states", 4 * humans)
+        self.DeclareVectorInputPort("patient_estimate", 4)
+        self._filter = self.DeclareAbstractState(AbstractValue.Make(_Solver(config)))
+        self._command = self.DeclareDiscreteState(2)
+        self._intervened = self.DeclareDiscreteState(1)
+        self._deviation = self.DeclareDiscreteState(1)
+        self._solve_time = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.dt_s, offset_s, self._tick)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: filter now
+        self.DeclareStateOutputPort("velocity_command", self._command)
+        self.DeclareStateOutputPort("intervened", self._intervened)
+        self.DeclareStateOutputPort("deviation", self._deviation)
+
+    def solve_time_s(self, context) -> float:
+        return float(context.get_discrete_state(self._solve_time).get_value()[0])
+
+    def state_from_ports(self, context) -> CoNavState:
+        robot = self.get_input_port(1).Eval(context)
+        humans = self.get_input_port(3).Eval(context).reshape(-1, 4)
+        patient = self.get_input_port(4).Eval(context)
+        known = bool(np.all(np.isfinite(patient[:2])))
+        return CoNavState(
+            robot_position=robot[:2],
+            robot_heading=float(self.get_input_port(2).Eval(context)[0]),
+            robot_radius=self._robot_radius,
+            human_positions=humans[:, :2],
+            human_velocities=humans[:, 2:],
+            human_radii=self._radii,
+            human_mask=self._present,
+            obstacle_segments=self._segments,
+            patient_position=patient[:2] if known else None,
+            patient_velocity=patient[2:] if known else np.zeros(2),
+        )
+
+    @timed
+    def _tick(self, context, state) -> None:
+        solver = state.get_mutable_abstract_state(int(self._filter)).get_value().filter
+        result = solver.filter(self.state_from_ports(context), self.get_input_port(0).Eval(context))
+        state.get_mutable_discrete_state(self._command).set_value(result.u)
+        state.get_mutable_discrete_state(self._intervened).set_value([float(result.intervened)])
+        state.get_mutable_discrete_state(self._deviation).set_value([result.deviation_mps])
+        state.get_mutable_discrete_state(self._solve_time).set_value([result.solve_time_s])

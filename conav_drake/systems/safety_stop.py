@@ -1,0 +1,69 @@
+"""SafetyStop: the paper's Fig. 8 stop, a thin wrapper over conav_drake.control.safety_stop.
+
+Each control tick it computes the estimated handle-to-patient distance d_pr from the robot's pose
+(the handle is fixed in {R}) and the patient estimate, advances the stop state machine (stop
+beyond 0.25 m, resume with hysteresis) and holds the gated command.
+
+Ports
+- input  `velocity_command` (2,)
+- input  `robot_state` (4,): x, y, vx, vy
+- input  `robot_yaw` (1,)
+- input  `patient_estimate` (4,): hands x, y, vx, vy; NaN position when there is no estimate
+- output `velocity_command` (2,): zero while stopped
+- output `stopped` (1,): 1 while stopped
+- output `contact_distance` (1,): the estimated d_pr at the last tick (inf without an estimate)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from conav_drake.control.safety_stop import SafetyStop as StopLogic
+from conav_drake.control.safety_stop import SafetyStopConfig
+from conav_drake.platform import HANDLE_IN_BASE
+from conav_drake.world.world import rotate
+from conav_drake.systems.timing import timed
+
+
+class SafetyStop(LeafSystem):
+    def __init__(self, config: SafetyStopConfig, period_s: float, offset_s: float = 0.0):
+        super().__init__()
+        if period_s <= 0:
+            raise ValueError(f"period_s: must be > 0, got {period_s}")
+        self.DeclareVectorInputPort("velocity_command", 2)
+        self.DeclareVectorInputPort("robot_state", 4)
+        self.DeclareVectorInputPort("robot_yaw", 1)
+        self.DeclareVectorInputPort("patient_estimate", 4)
+        self._logic = self.DeclareAbstractState(AbstractValue.Make(StopLogic(config, batch_size=1)))
+        self._command = self.DeclareDiscreteState(2)
+        self._stopped = self.DeclareDiscreteState(1)
+        self._distance = self.DeclareDiscreteState(np.array([math.inf]))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, offset_s, self._tick)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: decide now
+        self.DeclareStateOutputPort("velocity_command", self._command)
+        self.DeclareStateOutputPort("stopped", self._stopped)
+        self.DeclareStateOutputPort("contact_distance", self._distance)
+
+    def contact_distance(self, context) -> float:
+        """d_pr from the robot's pose and the patient estimate (inf when there is none)."""
+        position = self.get_input_port(1).Eval(context)[:2]
+        yaw = float(self.get_input_port(2).Eval(context)[0])
+        hands = self.get_input_port(3).Eval(context)[:2]
+        if not np.all(np.isfinite(hands)):
+            return math.inf
+        handle = position + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0]
+        return float(np.linalg.norm(handle - hands))
+
+    @timed
+    def _tick(self, context, state) -> None:
+        logic = state.get_mutable_abstract_state(int(self._logic)).get_value()
+        command = self.get_input_port(0).Eval(context)
+        distance = self.contact_distance(context)
+        decision = logic.step(np.array([distance]), command[None])
+        state.get_mutable_discrete_state(self._command).set_value(decision.commands[0])
+        state.get_mutable_discrete_state(self._stopped).set_value([float(decision.stopped[0])])
+        state.get_mutable_discrete_state(self._distance).set_value([distance])
