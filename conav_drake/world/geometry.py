@@ -131,6 +131,11 @@ class Edges:
         """The edges of the given episodes only."""
         return Edges(*(getattr(self, f.name)[rows] for f in dataclasses.fields(self)))
 
+    def assign(self, rows: np.ndarray, other: "Edges") -> None:
+        """Writes `other` (len(rows) episodes with the same padding) into the given rows."""
+        for f in dataclasses.fields(self):
+            getattr(self, f.name)[rows] = getattr(other, f.name)
+
 
 def edges_of(polygons: Polygons) -> Edges:
     """Directed edges of every polygon (RVO2's obstacle vertex list, without its kd-tree splits)."""
@@ -172,12 +177,13 @@ def edges_of(polygons: Polygons) -> Edges:
 
 def point_segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Distance from points (..., 2) to segments (..., 2)-(..., 2), broadcast."""
-    edge = end - start
-    length_sq = np.sum(edge * edge, axis=-1)
-    t = np.sum((points - start) * edge, axis=-1) / np.where(length_sq > 0.0, length_sq, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    closest = start + t[..., None] * edge
-    return np.linalg.norm(points - closest, axis=-1)
+    # Component-wise: reductions over a trailing axis of 2 cost more than the arithmetic.
+    ex, ey = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
+    wx, wy = points[..., 0] - start[..., 0], points[..., 1] - start[..., 1]
+    length_sq = ex * ex + ey * ey
+    t = np.clip((wx * ex + wy * ey) / np.where(length_sq > 0.0, length_sq, 1.0), 0.0, 1.0)
+    dx, dy = wx - t * ex, wy - t * ey
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def inside_polygons(points: np.ndarray, polygons: Polygons) -> np.ndarray:

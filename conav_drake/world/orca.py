@@ -346,11 +346,12 @@ def _obstacle_lines(position, velocity, radius, max_speed, episode, edges: Edges
     in_range = np.take_along_axis(candidate, order, axis=1)
     lines = _Lines(np.zeros((rows, count, 2)), np.zeros((rows, count, 2)), np.zeros((rows, count), dtype=bool))
     for k in range(count):
-        e = {name: gathered[name][:, k] for name in fields}
-        previous = _Lines(lines.point[:, :k], lines.direction[:, :k], lines.valid[:, :k])
-        added, point, direction = _obstacle_line(position, velocity, radius, inv_tho, e, previous)
-        lines.point[:, k], lines.direction[:, k] = point, direction
-        lines.valid[:, k] = added & in_range[:, k]
+        # Only the rows that still have a k-th edge in range (nearer agents have more).
+        r = np.flatnonzero(in_range[:, k])
+        e = {name: gathered[name][r, k] for name in fields}
+        previous = _Lines(lines.point[r, :k], lines.direction[r, :k], lines.valid[r, :k])
+        added, point, direction = _obstacle_line(position[r], velocity[r], radius[r], inv_tho, e, previous)
+        lines.point[r, k], lines.direction[r, k], lines.valid[r, k] = point, direction, added
     return lines
 
 

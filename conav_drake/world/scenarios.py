@@ -17,6 +17,7 @@ import numpy as np
 from conav_drake.config import ConfigError
 from conav_drake.world.config import ScenarioConfig
 from conav_drake.world.geometry import (
+    Edges,
     Polygons,
     box_vertices,
     distance_to_obstacles,
@@ -32,11 +33,12 @@ _OBSTACLE_CLEARANCE_M = 0.1
 PARKED_POSITION_M = 1.0e4
 
 
-def _clearance(points: np.ndarray, polygons: Polygons) -> np.ndarray:
+def _clearance(points: np.ndarray, polygons: Polygons, edges: Edges | None = None) -> np.ndarray:
     """(n, Q) distance from points (n, Q, 2) to the obstacles of their episode (inf if none)."""
     if polygons.vertices.shape[1] == 0:
         return np.full(points.shape[:2], np.inf)
-    return distance_to_obstacles(points, edges_of(polygons), inside_polygons(points, polygons))
+    edges = edges_of(polygons) if edges is None else edges
+    return distance_to_obstacles(points, edges, inside_polygons(points, polygons))
 
 
 class Layout:
@@ -160,7 +162,8 @@ class HospitalCorridor(Layout):
         keep_free = np.array([[c.robot_start_x_m, c.goal_x_m]])
         pieces = np.zeros((n, len(self.items), 8, 2))
         jammed = np.zeros(n, dtype=bool)
-        k = self.config.placement_candidates * self.config.placement_rounds
+        # A jammed corridor is redrawn whole; a few hundred positions per piece are plenty.
+        k = self.config.placement_candidates * 8
         for i, (kind, (length, depth)) in enumerate(self.items):
             x = rng.uniform(-half_l + length / 2 + 0.5, half_l - length / 2 - 0.5, (n, k))
             lo, hi = x - length / 2 - self._GAP_M, x + length / 2 + self._GAP_M
@@ -288,6 +291,25 @@ def valid_candidates(
     return ~np.any(dx * dx + dy * dy < need * np.abs(need), axis=-1)
 
 
+def _keep_clear_of_obstacles(ok, cand_start, cand_goal, radius, polygons: Polygons, edges: Edges, checked: int = 8):
+    """Narrows `ok` (n, k) to candidates whose start and goal also clear the obstacles.
+
+    Only the first `checked` candidates that passed the (cheap) human test are tested against the
+    obstacles; the rest count as failed. The candidates are independent draws, so the first one
+    passing both tests has the same distribution as without the cut; it only costs a redraw.
+    """
+    n, k = ok.shape
+    m = min(checked, k)
+    order = np.argsort(~ok, axis=1, kind="stable")[:, :m]  # human-valid candidates first
+    rows = np.arange(n)[:, None]
+    starts, goals = cand_start[rows, order], cand_goal[rows, order]
+    need = radius[:, None] + _OBSTACLE_CLEARANCE_M
+    clear = ok[rows, order] & (_clearance(starts, polygons, edges) > need) & (_clearance(goals, polygons, edges) > need)
+    narrowed = np.zeros_like(ok)
+    narrowed[rows, order] = clear
+    return narrowed
+
+
 def place_humans(
     rng: np.random.Generator,
     layout: Layout,
@@ -314,6 +336,7 @@ def place_humans(
     other_mask[:, :2] = True
     jammed = np.zeros(n, dtype=bool)
     rows_all = np.arange(n)
+    edges = edges_of(polygons) if layout.has_obstacles else None
     for i in range(count):
         todo = rows_all[present[:, i] & ~jammed]
         # One round of candidates first; where none fits, 7 more rounds at once, then all the
@@ -325,9 +348,7 @@ def place_humans(
             cand_start, cand_goal = layout.human_candidates(rng, speed[todo, i], batch)
             ok = valid_candidates(cand_start, radius[todo, i], others[todo], other_radius[todo], other_mask[todo], discomfort)
             if layout.has_obstacles:
-                need = radius[todo, i][:, None] + _OBSTACLE_CLEARANCE_M
-                sub = polygons.select(todo)
-                ok &= (_clearance(cand_start, sub) > need) & (_clearance(cand_goal, sub) > need)
+                ok = _keep_clear_of_obstacles(ok, cand_start, cand_goal, radius[todo, i], polygons.select(todo), edges.select(todo))
             found = ok.any(axis=1)
             first = np.argmax(ok, axis=1)
             rows = todo[found]

@@ -162,7 +162,7 @@ class CoNavWorld:
                 f"{config.placement_candidates} candidates: the density is too high (lower humans, or enlarge the layout)"
             )
         if self.layout.has_obstacles:
-            self.edges = edges_of(self.polygons)
+            self.edges.assign(rows, edges_of(self.polygons.select(rows)))
         to_goal = self.robot_goal[rows] - self.robot_position[rows]
         self.robot_heading[rows] = np.arctan2(to_goal[:, 1], to_goal[:, 0])
         self.robot_velocity[rows] = 0.0
