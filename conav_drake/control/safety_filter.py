@@ -59,7 +59,6 @@ never raises on the numbers it is given; invalid inputs (NaN, wrong shapes) are 
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import dataclasses
 import math
@@ -83,20 +82,25 @@ _PASS_TOLERANCE = 1e-9
 # quirk of OSQP 1.x when it finds no active row, which a loose tolerance near the boundary can
 # cause), so the C-level stdout is pointed at the null device while OSQP runs.
 _LIBC = ctypes.CDLL(None)
+_C_STDOUT = ctypes.c_void_p.in_dll(_LIBC, "stdout")
 _NULL_FD = os.open(os.devnull, os.O_WRONLY)
 
 
-@contextlib.contextmanager
-def _quiet_c_stdout():
-    _LIBC.fflush(None)
-    saved = os.dup(1)
-    os.dup2(_NULL_FD, 1)
-    try:
-        yield
-    finally:
-        _LIBC.fflush(None)
-        os.dup2(saved, 1)
-        os.close(saved)
+class _QuietCStdout:
+    """fd 1 -> /dev/null while OSQP runs; libc's stdout buffer is flushed on both sides."""
+
+    def __enter__(self) -> None:
+        _LIBC.fflush(_C_STDOUT)
+        self._saved = os.dup(1)
+        os.dup2(_NULL_FD, 1)
+
+    def __exit__(self, *exc) -> None:
+        _LIBC.fflush(_C_STDOUT)
+        os.dup2(self._saved, 1)
+        os.close(self._saved)
+
+
+_quiet_c_stdout = _QuietCStdout()
 
 
 # Push-out direction when a centre sits exactly on the robot's (any unit vector is a valid row).
@@ -411,7 +415,7 @@ class SafetyFilter:
     def _solve(self, solver, **data):
         """update + solve; a second pass to refine_eps when polishing missed the active set."""
         solver.update(**data)
-        with _quiet_c_stdout():
+        with _quiet_c_stdout:
             result = solver.solve(raise_error=False)
         info = result.info
         solve_time = info.update_time + info.solve_time + info.polish_time
@@ -419,7 +423,7 @@ class SafetyFilter:
         eps = self.config.refine_eps
         if eps is not None and info.status_val == osqp.SolverStatus.OSQP_SOLVED and info.status_polish != 1:
             solver.update_settings(eps_abs=eps, eps_rel=eps)
-            with _quiet_c_stdout():
+            with _quiet_c_stdout:
                 result = solver.solve(raise_error=False)
             solver.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
             solve_time += result.info.solve_time + result.info.polish_time

@@ -187,3 +187,15 @@ def test_exact_solver_agrees_with_a_brute_force_grid():
         assert exact.feasible
         assert np.sum((exact.u - u_ref) ** 2) <= np.sum((best - u_ref) ** 2) + 1e-12
         assert np.linalg.norm(exact.u - best) < 0.02  # the grid's resolution is 0.005
+
+
+def test_c_level_prints_during_solves_are_silenced(capfd):
+    import ctypes
+
+    from conav_drake.control.safety_filter import _quiet_c_stdout
+
+    libc = ctypes.CDLL(None)
+    with _quiet_c_stdout:
+        libc.printf(b"Polishing not needed - no active set detected at optimal point\n")
+    print("after", flush=True)
+    assert capfd.readouterr().out == "after\n"
