@@ -2,7 +2,8 @@
 
 Runs {policy} x {filter} x {stop} x {humans} x {scenario} (conav_drake.control.ablation), on a
 local process pool, and writes ablation.json, ablation.md and the plots into the output folder.
-Ray is not wired in yet: cells run on local processes only (docs/control.md).
+`--ray ADDRESS` (or `--ray local`) runs the same cells as Ray tasks (the optional `ray` extra), with
+the same results for the same seeds.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ def add_parser(subparsers) -> None:
                         help="AblationConfig YAML (default: configs/ablation/default.yaml)")
     parser.add_argument("--output-dir", type=Path, default=None, help="overrides output_dir of the config")
     parser.add_argument("--episodes", type=int, default=None, help="overrides episodes (every policy)")
-    parser.add_argument("--workers", type=int, default=None, help="overrides workers")
+    parser.add_argument("--workers", type=int, default=None, help="overrides workers (Ray local: CPUs)")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run the cells as Ray tasks: 'local' starts a private Ray instance, else a cluster address")
     parser.set_defaults(func=run)
 
 
@@ -43,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
         overrides["output_dir"] = str(args.output_dir)
     config = dataclasses.replace(config, **overrides)  # __post_init__ re-validates
     config.check_checkpoints()
-    results = run_grid(config)
+    results = run_grid(config, ray_address=args.ray)
     paths = write_report(config, results, Path(config.output_dir))
     print((Path(paths["markdown"])).read_text())
     for name, path in paths.items():

@@ -4,8 +4,8 @@ Each cell runs `episodes` episodes of the fast world with the policy, optionally
 filter and optionally the Fig. 8 safety stop stacked on it, and summarises them with the shared
 metrics (conav_drake.evaluate). Every cell of one (scenario, humans) pair uses the same world seed,
 so all arms face the same episode starts (common random numbers); a cell's result depends only on
-its own settings, never on which worker ran it or in what order, so any pool size gives the same
-numbers.
+its own settings, never on which worker ran it or in what order, so any pool size, and Ray, give
+the same numbers.
 
 Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
 `dsrnn`, which need a checkpoint (AblationConfig.checkpoints): a learned arm whose checkpoint does
@@ -211,35 +211,62 @@ def _run_cell_star(args) -> dict:
     return run_cell(*args)
 
 
-def run_grid(config: AblationConfig, progress: bool = True) -> list[dict]:
-    """All cells, on a local process pool of config.workers processes (in-process for 1)."""
+def run_grid(config: AblationConfig, progress: bool = True, ray_address: str | None = None) -> list[dict]:
+    """All cells: on a local process pool of config.workers processes (in-process for 1), or as
+    Ray tasks when `ray_address` is given ("local" starts a private Ray instance with
+    config.workers CPUs; anything else is the address of a running cluster whose workers can
+    import conav_drake). Results come back in grid order either way."""
     from tqdm import tqdm
 
     config.check_checkpoints()
     cells = cells_of(config)
     bar = tqdm(total=sum(c.episodes for c in cells), desc="ablation episodes", unit="ep", disable=not progress)
     results = {}
-    if config.workers == 1:
-        outputs = map(_run_cell_star, ((config, cell) for cell in cells))
-        pool = None
-    else:
-        import multiprocessing
 
-        # spawn: workers start clean (no forked OSQP/CasADi/torch state); cells are independent.
-        pool = multiprocessing.get_context("spawn").Pool(config.workers)
-        outputs = pool.imap_unordered(_run_cell_star, ((config, cell) for cell in cells))
+    def collect(output: dict) -> None:
+        cell = Cell(**output["cell"])
+        results[cell] = output
+        bar.update(cell.episodes)
+        bar.set_postfix_str(f"{len(results)}/{len(cells)} cells")
+
     try:
-        for output in outputs:
-            cell = Cell(**output["cell"])
-            results[cell] = output
-            bar.update(cell.episodes)
-            bar.set_postfix_str(f"{len(results)}/{len(cells)} cells")
+        if ray_address is not None:
+            _run_on_ray(config, cells, ray_address, collect)
+        elif config.workers == 1:
+            for cell in cells:
+                collect(run_cell(config, cell))
+        else:
+            import multiprocessing
+
+            # spawn: workers start clean (no forked OSQP/CasADi/torch state); cells are independent.
+            with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
+                for output in pool.imap_unordered(_run_cell_star, ((config, cell) for cell in cells)):
+                    collect(output)
     finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
         bar.close()
     return [results[cell] for cell in cells]
+
+
+def _run_on_ray(config: AblationConfig, cells: list[Cell], address: str, collect) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("ray: --ray needs the optional Ray extra (pip install 'conav-drake[ray]')") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address == "local":
+            ray.init(num_cpus=config.workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(_run_cell_star)
+        pending = [task.remote((config, cell)) for cell in cells]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            collect(ray.get(done[0]))
+    finally:
+        if started_here:
+            ray.shutdown()
 
 
 # --- reporting ------------------------------------------------------------------------------------

@@ -247,7 +247,7 @@ class FilterResult:
 
 
 class SafetyFilter:
-    """Holds one OSQP problem, set up once; `filter(state, u_policy)` per tick (warm-started)."""
+    """Holds the two OSQP problems (hard, soft), set up once; `filter(state, u_policy)` per tick."""
 
     def __init__(self, config: SafetyFilterConfig | None = None) -> None:
         self.config = config or SafetyFilterConfig()
@@ -265,10 +265,9 @@ class SafetyFilter:
         nc, kc, m = self._num_collision, c.contact_polygon_sides, self._num_rows
         ns = nc + 1  # one slack per collision row, one for the whole contact polygon
         self._num_vars = 2 + ns
-        # Exact (L1) penalty on the slacks plus a small quadratic term: with the linear weight
-        # above the constraint multipliers, the soft optimum is the hard one whenever the hard
-        # problem is feasible, and P stays well conditioned for ADMM (a huge quadratic weight
-        # made OSQP need thousands of iterations).
+        # The soft problem. Exact (L1) penalty on the slacks plus a small quadratic term: the weights
+        # rank collisions above contact, and P stays well conditioned for ADMM (a huge quadratic
+        # weight made OSQP need thousands of iterations).
         P = sparse.diags(np.concatenate([[2.0, 2.0], np.full(ns, 2.0 * c.slack_quadratic_weight)]), format="csc")
         # Rows: [constraints (m): collision, contact, speed] + [slack >= 0 (ns)]. Columns: u_x and
         # u_y touch every constraint row; slack i touches collision row i and its bound row; the

@@ -102,3 +102,11 @@ def test_filtered_commands_respect_the_cap_and_the_stop_zeroes_them_when_contact
     actions = stack(obs)
     np.testing.assert_array_equal(actions[1], [0.0, 0.0])
     assert np.all(np.linalg.norm(actions[[0, 2, 3]], axis=1) > 0)
+
+
+def test_ray_tasks_give_the_same_numbers_as_one_process():
+    pytest.importorskip("ray")
+    config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "filters": ["osqp"]})
+    serial = run_grid(config, progress=False)
+    on_ray = run_grid(dataclasses.replace(config, workers=1), progress=False, ray_address="local")
+    np.testing.assert_equal([r["metrics"] for r in serial], [r["metrics"] for r in on_ray])
