@@ -5,8 +5,10 @@ the fast world (robot state, the crowd's states, the estimated gait velocity) an
 world's own `observe()` for the observation, so field-of-view masking, the unseen-human belief
 and the node features are the training code's, not a second implementation. For V2 the front
 lidar vector is the diagram's PlanarLidar scan, sampled at the observation's beam angles. The
-policy (learned or scripted, the fast world's protocol) and its recurrent state live in the
-context's abstract state; the command is clipped to |v| <= v_max as the fast world clips it.
+policy (learned or scripted, the fast world's protocol) runs on the system; its recurrent state
+(a learned policy's GRU states) and the observer's belief about unseen humans are discrete state
+of the context, restored before and saved after every tick. The command is clipped to
+|v| <= v_max as the fast world clips it.
 
 Ports
 - input  `robot_state` (4,): x, y, vx, vy
@@ -25,21 +27,10 @@ import copy
 import dataclasses
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from conav_drake.world.world import CoNavWorld
 from conav_drake.systems.timing import timed
-
-
-@dataclasses.dataclass
-class _Brain:
-    """What the policy remembers between ticks: the observer world and the policy itself."""
-
-    world: CoNavWorld
-    policy: object
-    started: bool = False
-    last_observation: dict | None = None
 
 
 def nearest_beams(source_angles: np.ndarray, target_angles: np.ndarray) -> np.ndarray:
@@ -75,7 +66,18 @@ class CoNavPolicy(LeafSystem):
         self.DeclareVectorInputPort("patient_velocity", 2)
         if self._uses_lidar:
             self.DeclareVectorInputPort("front_ranges", len(front_lidar_angles))
-        self._brain = self.DeclareAbstractState(AbstractValue.Make(_Brain(observer, policy_factory(observer))))
+        # The policy and the observer world are calculators kept on the system; what they remember
+        # between ticks (the recurrent state, the unseen-human belief) is numeric context state.
+        self._observer = observer
+        self._policy = policy_factory(observer)
+        hidden = getattr(self._policy, "hidden", {})
+        self._hidden_spec = [(name, tuple(hidden[name].shape)) for name in sorted(hidden)]
+        size = sum(int(np.prod(shape)) for _, shape in self._hidden_spec)
+        self._hidden = self.DeclareDiscreteState(max(size, 1))
+        self._belief = self.DeclareDiscreteState(observer.last_seen[0].ravel().copy())
+        self._started = self.DeclareDiscreteState(1)
+        self.last_observation: dict | None = None  # instrumentation for notebooks, not state
+        self.last_attention = np.zeros(0)
         self._command = self.DeclareDiscreteState(2)
         self._value = self.DeclareDiscreteState(np.array([np.nan]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, offset_s, self._tick)
@@ -83,34 +85,53 @@ class CoNavPolicy(LeafSystem):
         self.DeclareStateOutputPort("velocity_command", self._command)
         self.DeclareStateOutputPort("value", self._value)
 
-    def observation(self, context) -> dict[str, np.ndarray]:
-        """The observation the policy saw at the last tick (for notebooks and tests)."""
-        return context.get_abstract_state(int(self._brain)).get_value().last_observation
+    @property
+    def policy(self):
+        return self._policy
 
-    def attention(self, context) -> np.ndarray:
-        """The last attention weights of a learned policy (empty for scripted ones)."""
-        policy = context.get_abstract_state(int(self._brain)).get_value().policy
-        return np.asarray(getattr(policy, "last_attention", np.zeros((1, 0))))[0]
+    def _set_hidden(self, vector: np.ndarray) -> None:
+        import torch
+
+        hidden, offset = {}, 0
+        for name, shape in self._hidden_spec:
+            count = int(np.prod(shape))
+            hidden[name] = torch.tensor(vector[offset : offset + count].reshape(shape), dtype=torch.float32)
+            offset += count
+        self._policy.hidden = hidden
+
+    def _get_hidden(self) -> np.ndarray:
+        if not self._hidden_spec:
+            return np.zeros(1)
+        return np.concatenate([self._policy.hidden[name].numpy().ravel() for name, _ in self._hidden_spec]).astype(float)
 
     @timed
     def _tick(self, context, state) -> None:
-        brain: _Brain = state.get_mutable_abstract_state(int(self._brain)).get_value()
-        world = brain.world
+        world = self._observer
         robot = self.get_input_port(0).Eval(context)
         humans = self.get_input_port(2).Eval(context).reshape(-1, 4)
         world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
         world.robot_heading[0] = self.get_input_port(1).Eval(context)[0]
         world.human_position[0], world.human_velocity[0] = humans[:, :2], humans[:, 2:]
         world.patient_velocity[0] = self.get_input_port(3).Eval(context)
-        observation = world.observe(np.array([0]), reset=not brain.started)
+        belief = state.get_mutable_discrete_state(self._belief)
+        world.last_seen[0] = belief.get_value().reshape(world.last_seen[0].shape)
+        started = state.get_mutable_discrete_state(self._started)
+        observation = world.observe(np.array([0]), reset=not bool(started.get_value()[0]))
         if self._uses_lidar:
             observation["lidar"] = self.get_input_port(4).Eval(context)[self._beams][None].astype(np.float32)
-        brain.started = True
-        brain.last_observation = observation
-        command = np.asarray(brain.policy(observation), dtype=float)[0]
+        belief.set_value(world.last_seen[0].ravel())
+        started.set_value([1.0])
+        hidden = state.get_mutable_discrete_state(self._hidden)
+        if self._hidden_spec:
+            self._set_hidden(hidden.get_value())
+        command = np.asarray(self._policy(observation), dtype=float)[0]
+        if self._hidden_spec:
+            hidden.set_value(self._get_hidden())
         speed = float(np.linalg.norm(command))
         if speed > self._v_max:
             command = command * (self._v_max / speed)
         state.get_mutable_discrete_state(self._command).set_value(command)
-        value = getattr(brain.policy, "last_value", None)
+        value = getattr(self._policy, "last_value", None)
         state.get_mutable_discrete_state(self._value).set_value([float(value[0]) if value is not None else np.nan])
+        self.last_observation = observation
+        self.last_attention = np.asarray(getattr(self._policy, "last_attention", np.zeros((1, 0))))[0]

@@ -62,10 +62,13 @@ class CrowdGenerator(LeafSystem):
         scene_graph: SceneGraph,
         plant=None,
         geometry: Literal["legs", "cylinder"] = "legs",
+        pose_period_s: float = 0.05,
     ):
         super().__init__()
         if world.num_envs != 1:
             raise ValueError(f"world: the Drake diagram runs one episode at a time, got num_envs={world.num_envs}")
+        if not pose_period_s > 0:
+            raise ValueError(f"pose_period_s: must be > 0, got {pose_period_s}")
         if geometry not in ("legs", "cylinder"):
             raise ValueError(f"geometry: must be 'legs' or 'cylinder', got {geometry!r}")
         self._dt = world.config.dt_s
@@ -78,14 +81,43 @@ class CrowdGenerator(LeafSystem):
 
         self.DeclareVectorInputPort("robot_state", 4)
         self.DeclareVectorInputPort("patient_state", 4)
-        self._world = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(world)))
+        # The crowd's mutable state is numeric context state; the world object is only the
+        # calculator it is loaded into (so context copies stay cheap and independent).
+        self._scratch = copy.deepcopy(world)
+        n = self._humans
+        initial = np.concatenate([world.human_position[0].ravel(), world.human_velocity[0].ravel(),
+                                  world.human_goal[0].ravel(), world.steps[:1].astype(float)])
+        self._crowd = self.DeclareDiscreteState(initial)
+        self._rng = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(world.rng)))
         # Last tick: time, and per human the distance walked (sets the gait phase).
         self._tick_time = self.DeclareDiscreteState(1)
-        self._walked = self.DeclareDiscreteState(self._humans)
+        self._walked = self.DeclareDiscreteState(n)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._tick)
         self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: tick now
-        self.DeclareVectorOutputPort("human_states", 4 * self._humans, self._calc_states)
-        self.DeclareAbstractOutputPort("human_poses", lambda: AbstractValue.Make(FramePoseVector()), self._calc_poses)
+        self.DeclareVectorOutputPort("human_states", 4 * n, self._calc_states)
+        # SceneGraph pulls poses at every plant step; sampling them at pose_period_s (20 Hz, faster
+        # than the lidars) keeps that cached instead of recomputing 3 N transforms every 10 ms.
+        self._pose_time = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(pose_period_s, 0.0, self._sample_pose_time)
+        self.DeclareAbstractOutputPort(
+            "human_poses",
+            lambda: AbstractValue.Make(FramePoseVector()),
+            self._calc_poses,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def _unpack(self, vector: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        n = self._humans
+        return (vector[: 2 * n].reshape(n, 2), vector[2 * n : 4 * n].reshape(n, 2),
+                vector[4 * n : 6 * n].reshape(n, 2), int(vector[6 * n]))
+
+    def _load(self, crowd: np.ndarray, rng) -> CoNavWorld:
+        world = self._scratch
+        position, velocity, goal, steps = self._unpack(crowd)
+        world.human_position[0], world.human_velocity[0], world.human_goal[0] = position, velocity, goal
+        world.steps[0] = steps
+        world.rng = rng
+        return world
 
     @property
     def source_id(self):
@@ -100,8 +132,9 @@ class CrowdGenerator(LeafSystem):
         return self._present.copy()
 
     def world(self, context) -> CoNavWorld:
-        """The episode's world as this context holds it (read only)."""
-        return context.get_abstract_state(int(self._world)).get_value()
+        """The fast world loaded with this context's crowd (a scratch object: read it at once)."""
+        rng = context.get_abstract_state(int(self._rng)).get_value()
+        return self._load(context.get_discrete_state(self._crowd).get_value(), copy.deepcopy(rng))
 
     # --------------------------------------------------------------------------- geometry
     def _register_geometry(self, scene_graph: SceneGraph, plant) -> list[tuple]:
@@ -138,7 +171,9 @@ class CrowdGenerator(LeafSystem):
 
     # ------------------------------------------------------------------------------ update
     def _tick(self, context, state) -> None:
-        world: CoNavWorld = state.get_mutable_abstract_state(int(self._world)).get_value()
+        rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
+        crowd = state.get_mutable_discrete_state(self._crowd)
+        world = self._load(crowd.get_value(), rng)
         dt = self._dt
         walked = state.get_mutable_discrete_state(self._walked)
         if context.get_time() > 0.5 * dt:  # not on the first tick: nothing has moved yet
@@ -151,16 +186,20 @@ class CrowdGenerator(LeafSystem):
         world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
         world.patient_position[0], world.patient_velocity[0] = patient[:2], patient[2:]
         world.human_velocity = world.crowd_velocities()
+        crowd.set_value(np.concatenate([world.human_position[0].ravel(), world.human_velocity[0].ravel(),
+                                        world.human_goal[0].ravel(), world.steps[:1].astype(float)]))
         state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
 
-    def _now(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Positions (N, 2), velocities (N, 2) and walked distances (N,) at the context's time."""
-        world = self.world(context)
-        elapsed = context.get_time() - context.get_discrete_state(self._tick_time).get_value()[0]
-        velocity = world.human_velocity[0]
-        position = world.human_position[0] + elapsed * velocity
+    def _sample_pose_time(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(int(self._pose_time)).SetFromVector([context.get_time()])
+
+    def _now(self, context, time: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (N, 2), velocities (N, 2) and walked distances (N,) at `time` (default: now)."""
+        position, velocity, _, _ = self._unpack(context.get_discrete_state(self._crowd).get_value())
+        time = context.get_time() if time is None else time
+        elapsed = time - context.get_discrete_state(self._tick_time).get_value()[0]
         walked = context.get_discrete_state(self._walked).get_value() + elapsed * np.linalg.norm(velocity, axis=-1)
-        return position, velocity, walked
+        return position + elapsed * velocity, velocity, walked
 
     def _calc_states(self, context, output) -> None:
         position, velocity, _ = self._now(context)
@@ -168,7 +207,7 @@ class CrowdGenerator(LeafSystem):
         output.SetFromVector(states.reshape(-1))
 
     def _calc_poses(self, context, output) -> None:
-        position, velocity, walked = self._now(context)
+        position, velocity, walked = self._now(context, context.get_discrete_state(self._pose_time).get_value()[0])
         poses = output.get_mutable_value()
         poses.clear()
         speed = np.linalg.norm(velocity, axis=-1)

@@ -63,9 +63,11 @@ class PatientGait(LeafSystem):
 
         self.DeclareVectorInputPort("robot_velocity", 2)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._model_state = self.DeclareAbstractState(
-            AbstractValue.Make((PatientState.zeros(1, config), np.random.default_rng(seed)))
-        )
+        # The model's memory (felt-velocity lag buffer, pause timer) is numeric context state.
+        template = PatientState.zeros(1, config)
+        self._lag_shape = template.lagged_robot_velocity.shape
+        self._memory = self.DeclareDiscreteState(np.zeros(template.lagged_robot_velocity.size + 1))
+        self._rng = self.DeclareAbstractState(AbstractValue.Make(np.random.default_rng(seed)))
         # Commanded hands velocity, distance walked at the last tick and that tick's time.
         self._velocity = self.DeclareDiscreteState(2)
         self._walked = self.DeclareDiscreteState(1)
@@ -84,13 +86,16 @@ class PatientGait(LeafSystem):
         handle = self._pose(poses, self._handle).translation()[:2]
         hands = self._pose(poses, self._hands).translation()[:2]
         robot_velocity = self.get_input_port(0).Eval(context)
-        model_state, rng = state.get_mutable_abstract_state(int(self._model_state)).get_value()
+        rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
+        memory = state.get_mutable_discrete_state(self._memory)
+        model_state = PatientState(memory.get_value()[:-1].reshape(self._lag_shape).copy(), memory.get_value()[-1:].copy())
         walked = state.get_mutable_discrete_state(self._walked)
         previous = state.get_discrete_state().get_vector(int(self._velocity)).get_value()
         walked.set_value(walked.get_value() + np.linalg.norm(previous) * self._dt)
         velocity = patient_velocity(
             self._config, model_state, rng, robot_velocity[None], hands[None], handle[None], self._dt
         )[0]
+        memory.set_value(np.concatenate([model_state.lagged_robot_velocity.ravel(), model_state.stop_remaining_s]))
         state.get_mutable_discrete_state(self._velocity).set_value(velocity)
         state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
 

@@ -19,25 +19,12 @@ Ports
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from conav_drake.control.safety_filter import SafetyFilter as OsqpSafetyFilter
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.state import CoNavState
 from conav_drake.systems.timing import timed
-
-
-class _Solver:
-    """Holds the OSQP problem in the context. OSQP workspaces cannot be copied, so a copied
-    context (Simulator, CreateDefaultContext) starts a fresh problem: only the warm start is lost."""
-
-    def __init__(self, config: SafetyFilterConfig):
-        self.config = config
-        self.filter = OsqpSafetyFilter(config)
-
-    def __deepcopy__(self, memo):
-        return _Solver(self.config)
 
 
 class SafetyFilter(LeafSystem):
@@ -62,7 +49,9 @@ class SafetyFilter(LeafSystem):
         self.DeclareVectorInputPort("robot_yaw", 1)
         self.DeclareVectorInputPort("human_states", 4 * humans)
         self.DeclareVectorInputPort("patient_estimate", 4)
-        self._filter = self.DeclareAbstractState(AbstractValue.Make(_Solver(config)))
+        # The OSQP workspace is set up once and kept on the system: it is a solver cache (warm
+        # start), not state; every tick's result depends only on the ports (up to OSQP's tolerance).
+        self._solver = OsqpSafetyFilter(config)
         self._command = self.DeclareDiscreteState(2)
         self._intervened = self.DeclareDiscreteState(1)
         self._deviation = self.DeclareDiscreteState(1)
@@ -96,8 +85,7 @@ class SafetyFilter(LeafSystem):
 
     @timed
     def _tick(self, context, state) -> None:
-        solver = state.get_mutable_abstract_state(int(self._filter)).get_value().filter
-        result = solver.filter(self.state_from_ports(context), self.get_input_port(0).Eval(context))
+        result = self._solver.filter(self.state_from_ports(context), self.get_input_port(0).Eval(context))
         state.get_mutable_discrete_state(self._command).set_value(result.u)
         state.get_mutable_discrete_state(self._intervened).set_value([float(result.intervened)])
         state.get_mutable_discrete_state(self._deviation).set_value([result.deviation_mps])

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from conav_drake.control.safety_stop import SafetyStop as StopLogic
@@ -38,7 +37,9 @@ class SafetyStop(LeafSystem):
         self.DeclareVectorInputPort("robot_state", 4)
         self.DeclareVectorInputPort("robot_yaw", 1)
         self.DeclareVectorInputPort("patient_estimate", 4)
-        self._logic = self.DeclareAbstractState(AbstractValue.Make(StopLogic(config, batch_size=1)))
+        # The state machine's memory is numeric context state: [stopped, ticks in contact].
+        self._logic = StopLogic(config, batch_size=1)
+        self._memory = self.DeclareDiscreteState(2)
         self._command = self.DeclareDiscreteState(2)
         self._stopped = self.DeclareDiscreteState(1)
         self._distance = self.DeclareDiscreteState(np.array([math.inf]))
@@ -60,10 +61,13 @@ class SafetyStop(LeafSystem):
 
     @timed
     def _tick(self, context, state) -> None:
-        logic = state.get_mutable_abstract_state(int(self._logic)).get_value()
+        logic = self._logic
+        memory = state.get_mutable_discrete_state(self._memory)
+        logic.stopped[0], logic._in_contact_ticks[0] = bool(memory.get_value()[0]), int(memory.get_value()[1])
         command = self.get_input_port(0).Eval(context)
         distance = self.contact_distance(context)
         decision = logic.step(np.array([distance]), command[None])
         state.get_mutable_discrete_state(self._command).set_value(decision.commands[0])
         state.get_mutable_discrete_state(self._stopped).set_value([float(decision.stopped[0])])
         state.get_mutable_discrete_state(self._distance).set_value([distance])
+        memory.set_value([float(logic.stopped[0]), float(logic._in_contact_ticks[0])])

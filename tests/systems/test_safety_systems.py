@@ -1,0 +1,73 @@
+"""SafetyFilter and SafetyStop LeafSystems: thin wrappers over conav_drake.control."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conav_drake import platform
+from conav_drake.control.safety_filter import SafetyFilterConfig
+from conav_drake.control.safety_stop import SafetyStopConfig
+from conav_drake.systems.safety_filter import SafetyFilter
+from conav_drake.systems.safety_stop import SafetyStop
+
+HANDLE = np.asarray(platform.HANDLE_IN_BASE[:2])
+
+
+def make_filter(humans):
+    radii = np.full(len(humans), 0.3)
+    system = SafetyFilter(SafetyFilterConfig(), platform.BASE_CIRCUMSCRIBED_RADIUS_M, radii, np.ones(len(humans), bool), np.zeros((0, 2, 2)))
+    context = system.CreateDefaultContext()
+    states = np.hstack([np.asarray(humans, float).reshape(-1, 2), np.zeros((len(humans), 2))])
+    system.get_input_port(1).FixValue(context, [0.0, 0.0, 0.0, 0.0])
+    system.get_input_port(2).FixValue(context, [0.0])
+    system.get_input_port(3).FixValue(context, states.ravel())
+    system.get_input_port(4).FixValue(context, [*HANDLE, 0.0, 0.0])
+    return system, context
+
+
+def test_filter_passes_a_safe_command_and_projects_an_unsafe_one():
+    system, context = make_filter([[5.0, 5.0]])
+    system.get_input_port(0).FixValue(context, [0.05, 0.0])
+    system.ExecuteForcedEvents(context)
+    np.testing.assert_allclose(system.get_output_port(0).Eval(context), [0.05, 0.0], atol=1e-6)
+    assert system.get_output_port(1).Eval(context)[0] == 0.0
+
+    system, context = make_filter([[1.2, 0.0]])  # a human just ahead
+    system.get_input_port(0).FixValue(context, [1.0, 0.0])
+    system.ExecuteForcedEvents(context)
+    u = system.get_output_port(0).Eval(context)
+    assert u[0] < 1.0 - 1e-3
+    assert system.get_output_port(1).Eval(context)[0] == 1.0
+    assert system.get_output_port(2).Eval(context)[0] == pytest.approx(np.linalg.norm(u - [1.0, 0.0]))
+
+
+def test_filter_nan_command_is_a_clear_error():
+    system, context = make_filter([[5.0, 5.0]])
+    system.get_input_port(0).FixValue(context, [math.nan, 0.0])
+    with pytest.raises(ValueError, match="u_policy"):
+        system.ExecuteForcedEvents(context)
+
+
+def make_stop():
+    system = SafetyStop(SafetyStopConfig(), period_s=0.25)
+    context = system.CreateDefaultContext()
+    system.get_input_port(0).FixValue(context, [0.5, 0.0])
+    system.get_input_port(1).FixValue(context, [0.0, 0.0, 0.0, 0.0])
+    system.get_input_port(2).FixValue(context, [0.0])
+    return system, context
+
+
+def test_stop_state_machine_in_the_context():
+    system, context = make_stop()
+    sequence = [(0.0, False), (0.30, True), (0.10, True), (0.10, False), (0.24, False), (math.nan, True)]
+    for offset, stopped in sequence:
+        hands = [HANDLE[0] - offset if math.isfinite(offset) else math.nan, HANDLE[1], 0.0, 0.0]
+        system.get_input_port(3).FixValue(context, hands)
+        system.ExecuteForcedEvents(context)
+        assert bool(system.get_output_port(1).Eval(context)[0]) == stopped, offset
+        command = system.get_output_port(0).Eval(context)
+        np.testing.assert_allclose(command, [0.0, 0.0] if stopped else [0.5, 0.0])
+    assert system.get_output_port(2).Eval(context)[0] == math.inf
+    with pytest.raises(ValueError, match="period_s"):
+        SafetyStop(SafetyStopConfig(), period_s=0.0)
