@@ -2,13 +2,14 @@
 
 One call computes the new velocity of every agent of every episode at once. The algorithm is the
 one of van den Berg, Guy, Lin and Manocha, "Reciprocal n-body collision avoidance" (ISRR 2011),
-step for step as the RVO2 library does it (neighbour selection, obstacle and agent ORCA lines,
-the incremental 2D linear program and its fallback that minimises the largest violation), but
-vectorised: the loops that remain run over line slots (at most max_neighbors agent lines plus the
-obstacle lines in range), never over agents or episodes. Agents are flattened into rows; each LP
-step is evaluated for all rows and merged with masks.
+with RVO2's semantics step for step: neighbour selection, obstacle ORCA lines (nearest edge first,
+skipping edges already covered), agent ORCA lines, the 2D linear program and, where it is
+infeasible, the fallback that minimises the largest violation with obstacle lines kept hard.
+Agents are flattened into rows; the remaining Python loops run over line slots, never over
+agents or episodes. The 2D program is solved without RVO2's sequential pass (see
+`_linear_program2`); its result is the same unique optimum.
 
-Differences from RVO2, all measured in tests/world/test_orca.py against pyrvo (RVO2 2.0.3):
+Differences from RVO2, measured in tests/world/test_orca.py against pyrvo (RVO2 2.0.3):
 float64 instead of float32, and no kd-tree, so obstacle edges are never split (RVO2 splits edges
 that cross its tree's splitting lines, which can change which pieces are "already covered").
 """

@@ -133,8 +133,9 @@ def test_trajectories_match_rvo2():
         position = position + DT * velocity
         theirs = np.array([[sim.get_agent_position(i).x, sim.get_agent_position(i).y] for i in range(agents)])
         worst = max(worst, float(np.abs(theirs - position).max()))
-    # 40 s of a dense crossing (it ends in ORCA's well-known jam, in both implementations).
-    assert worst < 1e-3
+    # 40 s of a dense crossing (it ends in ORCA's well-known jam, in both implementations);
+    # measured: within 1.3e-6 m of RVO2 at every step.
+    assert worst < 1e-4
 
 
 def test_crowd_reaches_goals_without_collisions():
