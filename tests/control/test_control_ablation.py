@@ -110,3 +110,17 @@ def test_ray_tasks_give_the_same_numbers_as_one_process():
     serial = run_grid(config, progress=False)
     on_ray = run_grid(dataclasses.replace(config, workers=1), progress=False, ray_address="local")
     np.testing.assert_equal([r["metrics"] for r in serial], [r["metrics"] for r in on_ray])
+
+
+def test_a_learned_arm_runs_from_its_checkpoint(tmp_path):
+    from conav_drake.policy.checkpoint import save_policy
+    from conav_drake.policy.ppo import make_network_for
+
+    world = CoNavWorld(scenario_config("circle_crossing", humans=3), 1, seed=0)
+    path = tmp_path / "v1.safetensors"
+    save_policy(path, make_network_for(world, "v1"))  # untrained: only the plumbing is under test
+    config = from_dict(AblationConfig, {**TINY, "policies": ["v1"], "checkpoints": {"v1": str(path)}, "episodes": 2, "batch": 2})
+    config.check_checkpoints()
+    result = run_cell(config, Cell("circle_crossing", 3, "v1", "osqp", "on", 2))
+    assert result["episodes"] == 2
+    assert result["filter"]["calls"] > 0
