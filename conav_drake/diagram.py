@@ -15,12 +15,12 @@ for its inputs; the base and the patient follow their commands through the plant
 it) and embeds Drake's MultibodyPlantConfig and SimulatorConfig.
 """
 
-from __future__ import annotations
 
 import dataclasses
 import math
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
@@ -52,8 +52,8 @@ class CoNavDiagramConfig:
     """Everything one co-navigation episode in Drake depends on."""
 
     scenario: str = "circle_crossing"  # a built-in scenario name or a scenario YAML file
-    humans: int | None = None  # overrides the scenario's human count
-    patient_model: str | None = None  # "coupled" or "paper": overrides the scenario's
+    humans: Optional[int] = None  # overrides the scenario's human count
+    patient_model: Optional[str] = None  # "coupled" or "paper": overrides the scenario's
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
     policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
     filter: bool = True  # the OSQP safety filter between the policy and the base

@@ -3,10 +3,10 @@ import json
 from conav_drake.cli import main
 
 
-def test_simulate_runs_and_reports(tmp_path):
+def test_walk_runs_and_reports(tmp_path):
     out = tmp_path / "sim.json"
     plot = tmp_path / "walk.png"
-    assert main(["simulate", "--json", str(out), "--plot", str(plot)]) == 0
+    assert main(["walk", "--json", str(out), "--plot", str(plot)]) == 0
     metrics = json.loads(out.read_text())["metrics"]
     assert metrics["contact_kept"] is True
     assert metrics["max_arm_deviation_rad"] < 1e-3
@@ -15,9 +15,9 @@ def test_simulate_runs_and_reports(tmp_path):
     assert plot.stat().st_size > 10_000
 
 
-def test_simulate_bad_config_is_one_line_error(tmp_path, capsys):
+def test_walk_bad_config_is_one_line_error(tmp_path, capsys):
     config = tmp_path / "walk.yaml"
     config.write_text("max_sped_mps: 2\n")
-    assert main(["simulate", "--config", str(config), "--plot", str(tmp_path / "p.png")]) == 2
+    assert main(["walk", "--config", str(config), "--plot", str(tmp_path / "p.png")]) == 2
     err = capsys.readouterr().err
     assert "unknown field(s) ['max_sped_mps']" in err and "max_speed_mps" in err

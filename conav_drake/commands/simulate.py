@@ -1,4 +1,4 @@
-"""`conav simulate`: run the co-navigation plant in Drake and report what happened."""
+"""`conav simulate`: co-navigation episodes in the full Drake diagram."""
 
 from __future__ import annotations
 
@@ -10,39 +10,91 @@ from pathlib import Path
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
         "simulate",
-        help="simulate the Drake diagram (robot + patient) and report metrics",
+        help="run co-navigation episodes in the Drake diagram",
         description=(
-            "Simulates the Ridgeback + Panda + patient plant in Drake: the base follows a scripted "
-            "path through its velocity-controlled joints while the patient walks behind it holding "
-            "the handle. Prints metrics, writes a JSON summary and a top-down plot."
+            "Runs episodes of the full Drake diagram (plant, crowd, lidars, leg detector and gait "
+            "EKF, policy, OSQP safety filter, safety stop) and prints each outcome. Writes a JSON "
+            "summary, a top-down plot with the robot-patient distance and the critic's value, and "
+            "an offline Meshcat replay of the first episode."
         ),
     )
-    parser.add_argument("--config", type=Path, help="ScriptedWalkConfig YAML (defaults built in)")
-    parser.add_argument("--json", type=Path, help="write the metrics as JSON to this path")
-    parser.add_argument(
-        "--plot", type=Path, default=Path("out/simulate_walk.png"), help="top-down trajectory plot (PNG)"
-    )
+    parser.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML (built-in defaults otherwise)")
+    parser.add_argument("--policy", help="straight, orca, v1, v2, dsrnn or a .safetensors checkpoint")
+    parser.add_argument("--scenario", help="circle_crossing, hospital_corridor or a scenario YAML")
+    parser.add_argument("--humans", type=int)
+    parser.add_argument("--seed", type=int, help="first episode's seed")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--filter", dest="filter", action="store_true", default=None, help="OSQP safety filter on")
+    parser.add_argument("--no-filter", dest="filter", action="store_false", help="OSQP safety filter off")
+    parser.add_argument("--stop", dest="stop", action="store_true", default=None, help="safety stop on")
+    parser.add_argument("--no-stop", dest="stop", action="store_false", help="safety stop off")
+    parser.add_argument("--perception", choices=("ekf", "ground_truth"))
+    parser.add_argument("--html", type=Path, default=Path("out/simulate.html"), help="Meshcat replay (first episode)")
+    parser.add_argument("--no-html", action="store_true", help="skip the Meshcat replay")
+    parser.add_argument("--plot", type=Path, default=Path("out/simulate.png"), help="top-down plot (first episode)")
+    parser.add_argument("--json", type=Path, help="write the episodes and metrics as JSON")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from conav_drake.config import load_yaml
-    from conav_drake.scripted_walk import ScriptedWalkConfig, run_scripted_walk
-    from conav_drake.plots import plot_walk
+    import dataclasses
 
-    config = load_yaml(ScriptedWalkConfig, args.config) if args.config else ScriptedWalkConfig()
-    result = run_scripted_walk(config)
-    metrics = result["metrics"]
-    width = max(len(k) for k in metrics)
-    print("Scripted co-navigation walk (Drake, discrete SAP plant)")
-    for key, value in metrics.items():
-        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
-        print(f"  {key:<{width}}  {shown}")
+    import numpy as np
+
+    from conav_drake.config import ConfigError
+    from conav_drake.diagram import load_diagram_config, run_episode
+    from conav_drake.plots import plot_episode
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
+    config = load_diagram_config(
+        args.config, policy=args.policy, scenario=args.scenario, humans=args.humans, seed=args.seed,
+        filter=args.filter, stop=args.stop, perception=args.perception,
+    )
+    episodes = []
+    sim_time = wall_time = 0.0
+    print(f"policy {config.policy}, scenario {config.scenario}, filter {'on' if config.filter else 'off'}, "
+          f"stop {'on' if config.stop else 'off'}, perception {config.perception}")
+    print(f"{'seed':>6} {'outcome':<18} {'nav time s':>10} {'min human m':>11} {'interventions':>13} {'RTF':>6}")
+    for k in range(args.episodes):
+        episode_config = dataclasses.replace(config, seed=config.seed + k)
+        meshcat = None
+        if k == 0 and not args.no_html:
+            from pydrake.geometry import Meshcat
+
+            meshcat = Meshcat()
+        result = run_episode(episode_config, meshcat)
+        m = result["metrics"]
+        sim_time += m["simulated_time_s"]
+        wall_time += m["wall_time_s"]
+        episodes.append({"seed": episode_config.seed, **{key: m[key] for key in (
+            "outcome", "nav_time_s", "min_human_distance_m", "filter_interventions", "steps",
+            "path_length_m", "intimate_share", "real_time_factor", "tick_latency_ms")}})
+        print(f"{episode_config.seed:>6} {m['outcome']:<18} {m['nav_time_s']:>10.2f} {m['min_human_distance_m']:>11.2f} "
+              f"{m['filter_interventions']:>13d} {m['real_time_factor']:>6.1f}")
+        if k == 0:
+            plot_episode(result, args.plot, f"{config.policy}, seed {episode_config.seed}: {m['outcome']}")
+            print(f"wrote {args.plot}")
+            if meshcat is not None:
+                args.html.parent.mkdir(parents=True, exist_ok=True)
+                args.html.write_text(meshcat.StaticHtml())
+                print(f"wrote {args.html} (open it in a browser; works offline)")
+    outcomes = [e["outcome"] for e in episodes]
+    summary = {name: outcomes.count(name) / len(outcomes) for name in sorted(set(outcomes))}
+    print("outcomes: " + ", ".join(f"{name} {share:.0%}" for name, share in summary.items()))
+    real_time_factor = sim_time / wall_time if wall_time > 0 else float("inf")
+    print(f"real-time factor {real_time_factor:.1f}x over {sim_time:.1f} simulated seconds")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"metrics": metrics}, indent=2))
+        payload = {"config": _plain(config), "episodes": episodes, "outcomes": summary, "real_time_factor": real_time_factor}
+        args.json.write_text(json.dumps(payload, indent=2, default=float))
         print(f"wrote {args.json}")
-    if args.plot:
-        plot_walk(result, args.plot)
-        print(f"wrote {args.plot}")
     return 0
+
+
+def _plain(config) -> dict:
+    """The config's own fields as plain data (Drake's nested configs by their YAML form)."""
+    from pydrake.common.yaml import yaml_dump_typed
+    import yaml
+
+    return yaml.safe_load(yaml_dump_typed(config))
