@@ -16,6 +16,7 @@ from conav_drake.config import ConfigError
 # One entry per subcommand module; add new commands here.
 COMMAND_MODULES = (
     "conav_drake.commands.simulate",
+    "conav_drake.commands.walk",
     "conav_drake.commands.evaluate",
     "conav_drake.commands.perception_train",
     "conav_drake.commands.perception_eval",
