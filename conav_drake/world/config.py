@@ -117,7 +117,9 @@ class HospitalCorridorConfig:
     """A straight corridor along x with furniture and standing/sitting people along the walls."""
 
     length_m: float = 22.0
-    width_m: float = 3.0  # FGI guidelines ask for >= 2.44 m in patient areas
+    # A wide main corridor: beside a parked 1 m bed it leaves 2.45 m, room for the 1.24 m robot disc
+    # with the 0.3 m static margin on both sides (at 3 m that margin would be 0.05 m).
+    width_m: float = 3.5
     beds: int = 2  # 2.1 x 1.0 m, parked along a wall
     chairs: int = 2  # 0.5 x 0.5 m
     carts: int = 1  # 0.8 x 0.5 m

@@ -335,7 +335,7 @@ def _obstacle_lines(position, velocity, radius, max_speed, episode, edges: Edges
     agent_right_of_line = cross(start - position[:, None], end - start) < 0.0  # RVO2's leftOf < 0
     obstacle_range = time_horizon_obst * max_speed + radius
     candidate = edges.mask[episode] & agent_right_of_line & (dist_sq < (obstacle_range**2)[:, None])
-    count = int(candidate.sum(axis=1).max())
+    count = int(candidate.sum(axis=1).max(initial=0))
     order = np.argsort(np.where(candidate, dist_sq, np.inf), axis=1, kind="stable")[:, :count]
     inv_tho = 1.0 / time_horizon_obst
     fields = ("start", "end", "direction", "previous_direction", "next_direction", "start_convex", "end_convex")
@@ -376,6 +376,8 @@ def orca_velocities(
     """
     batch, agents, _ = position.shape
     rows = batch * agents
+    if rows == 0:
+        return np.zeros((batch, agents, 2))
     pos = position.reshape(rows, 2)
     vel = velocity.reshape(rows, 2)
     rad = radius.reshape(rows)

@@ -62,6 +62,13 @@ def test_placement_is_bounded_and_reports_impossible_density():
     assert world.human_present.all()
 
 
+@pytest.mark.parametrize("model", ["orca", "social_force"])
+def test_no_humans_with_obstacles(model):
+    config = from_dict(ScenarioConfig, {"kind": "hospital_corridor", "humans": 0, "crowd": {"model": model}})
+    trace = _run(config, 2, 0, 5, policy="orca")
+    assert all(np.all(np.isfinite(r)) for r, _, _ in trace)
+
+
 def test_hospital_corridor_counts_obstacles_and_free_start():
     config = scenario_config("hospital_corridor")
     world = CoNavWorld(config, 32, seed=1)
