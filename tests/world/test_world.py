@@ -209,3 +209,28 @@ def test_evaluate_command_json_and_reproducibility(tmp_path, capsys):
 def test_evaluate_rejects_unknown_policy(tmp_path):
     with pytest.raises(ConfigError, match="policy"):
         _evaluate(tmp_path, "c", "--policy", "teleport", "--scenario", "circle_crossing", "--episodes", "2")
+
+
+@pytest.mark.parametrize("model", ["orca", "social_force"])
+def test_humans_avoid_the_robot_only_when_they_react(model):
+    gaps = {}
+    for react in (False, True):
+        config = from_dict(ScenarioConfig, {"humans": 1, "crowd": {"model": model, "react_to_robot": react,
+                                                                   "randomize_attributes": False, "goal_change_chance": 0.0}})
+        world = CoNavWorld(config, 1, seed=0)
+        world.reset()
+        world.robot_position[:] = 0.0
+        world.robot_goal[:] = [0.0, -5.0]  # the robot waits; its goal is elsewhere
+        world.patient_position[:] = world.handle_position()
+        world.human_position[0, 0] = [4.0, 0.05]
+        world.human_goal[0, 0] = [-4.0, 0.05]
+        closest = np.inf
+        for _ in range(20):
+            world.step(np.zeros((1, 2)))
+            closest = min(closest, float(world.distances()["d_min"][0]))
+            if world.steps[0] == 0:  # the episode ended (a collision) and was reset
+                closest = min(closest, -1.0)
+                break
+        gaps[react] = closest
+    assert gaps[False] < 0.0  # DS-RNN's default: the crowd walks through the robot
+    assert gaps[True] > 0.0
