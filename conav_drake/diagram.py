@@ -138,7 +138,8 @@ def _robot_selectors(builder, plant, robot):
     return state.get_output_port(), yaw.get_output_port(), velocity.get_output_port()
 
 
-def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> CoNavDiagram:
+def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = None, log: bool = True) -> CoNavDiagram:
+    """Builds the episode's Diagram; `log` adds VectorLogSinks of the main signals (run_episode needs them)."""
     from conav_drake.control.safety_filter import SafetyFilterConfig
     from conav_drake.control.safety_stop import SafetyStopConfig
     from conav_drake.perception.lidar import LidarModel
@@ -254,7 +255,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
     builder.Connect(plant.get_body_poses_output_port(), monitor.get_input_port(2))
 
     logs = {}
-    for name, port in (
+    for name, port in () if not log else (
         ("robot_state", robot_state),
         ("patient_estimate", patient_estimate),
         ("human_states", crowd.get_output_port(0)),
@@ -265,10 +266,11 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), publish_period=dt))
         builder.Connect(port, sink.get_input_port())
         logs[name] = sink
-    true_patient = builder.AddNamedSystem("log_true_patient", VectorLogSink(4, publish_period=dt))
-    builder.Connect(gait.get_output_port(1), true_patient.get_input_port())
-    logs["true_patient"] = true_patient
-    if config.filter:
+    if log:
+        true_patient = builder.AddNamedSystem("log_true_patient", VectorLogSink(4, publish_period=dt))
+        builder.Connect(gait.get_output_port(1), true_patient.get_input_port())
+        logs["true_patient"] = true_patient
+    if log and config.filter:
         for name in ("intervened", "deviation"):
             sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(1, publish_period=dt))
             builder.Connect(systems["safety_filter"].GetOutputPort(name), sink.get_input_port())
@@ -335,3 +337,31 @@ def _tick_latencies(built: CoNavDiagram) -> dict:
     if not per_stage:
         return {}
     return {name: float(np.percentile(values, 99) * 1e3) for name, values in per_stage.items() if len(values)}
+
+
+def graphviz_string(config: CoNavDiagramConfig | None = None, max_depth: int = 1) -> str:
+    """The Diagram's Graphviz source with Drake's process-dependent ids renumbered, so the same
+    config always gives the same text (diagrams/ is compared against it in the tests)."""
+    import re
+
+    diagram = make_conav_diagram(config or CoNavDiagramConfig(), log=False).diagram
+    text = diagram.GetGraphvizString(max_depth=max_depth)
+    ids: dict[str, str] = {}
+
+    def stable(prefix: str):
+        def replace(match):
+            key = prefix + match.group(1)
+            ids.setdefault(key, str(sum(k.startswith(prefix) for k in ids)))
+            return prefix + ids[key]
+
+        return replace
+
+    text = re.sub(r"(?<=digraph )_(\d+)", lambda m: "_0", text)
+    text = re.sub(r"cluster(\d+)", stable("cluster"), text)
+    lines = re.sub(r"\bs(\d+)\b", stable("s"), text).splitlines()
+    # Drake lists the edges in pointer order: sort them (their block stays where it was).
+    edge = re.compile(r"^s\d+:y\d+:e -> s\d+:u\d+:w$")
+    slots = [i for i, line in enumerate(lines) if edge.match(line)]
+    for slot, line in zip(slots, sorted(lines[i] for i in slots)):
+        lines[slot] = line
+    return "\n".join(lines) + "\n"
