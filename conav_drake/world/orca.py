@@ -389,7 +389,7 @@ def orca_velocities(
     dist_sq = np.sum((position[:, :, None] - position[:, None]) ** 2, axis=-1)
     candidate = sees & (dist_sq < config.neighbor_dist**2)
     keyed = np.where(candidate, dist_sq, np.inf).reshape(rows, agents)
-    k = min(config.max_neighbors, agents)
+    k = min(config.max_neighbors, agents - 1)  # an agent never neighbours itself
     order = np.argsort(keyed, axis=1, kind="stable")[:, :k]
     neighbor_valid = np.take_along_axis(candidate.reshape(rows, agents), order, axis=1)
     neighbors = order + (episode * agents)[:, None]
