@@ -41,6 +41,11 @@ def _clearance(points: np.ndarray, polygons: Polygons, edges: Edges | None = Non
     return distance_to_obstacles(points, edges, inside_polygons(points, polygons))
 
 
+def clear_of_obstacles(points: np.ndarray, radius: np.ndarray, polygons: Polygons, edges: Edges) -> np.ndarray:
+    """(n, k) whether discs of radius (n,) at points (n, k, 2) keep the placement clearance from obstacles."""
+    return _clearance(points, polygons, edges) > radius[:, None] + _OBSTACLE_CLEARANCE_M
+
+
 class Layout:
     """Base class: a layout without static obstacles."""
 
@@ -303,8 +308,7 @@ def _keep_clear_of_obstacles(ok, cand_start, cand_goal, radius, polygons: Polygo
     order = np.argsort(~ok, axis=1, kind="stable")[:, :m]  # human-valid candidates first
     rows = np.arange(n)[:, None]
     starts, goals = cand_start[rows, order], cand_goal[rows, order]
-    need = radius[:, None] + _OBSTACLE_CLEARANCE_M
-    clear = ok[rows, order] & (_clearance(starts, polygons, edges) > need) & (_clearance(goals, polygons, edges) > need)
+    clear = ok[rows, order] & clear_of_obstacles(starts, radius, polygons, edges) & clear_of_obstacles(goals, radius, polygons, edges)
     narrowed = np.zeros_like(ok)
     narrowed[rows, order] = clear
     return narrowed

@@ -30,7 +30,7 @@ from conav_drake.world.observation import observation_spaces
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
 from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
-from conav_drake.world.scenarios import PARKED_POSITION_M, make_layout, place_humans, valid_candidates
+from conav_drake.world.scenarios import PARKED_POSITION_M, clear_of_obstacles, make_layout, place_humans, valid_candidates
 from conav_drake.world.social_force import social_force_velocities
 
 # DS-RNN's ORCA adds this to every radius on top of the safety space (crowd_nav/policy/orca.py).
@@ -263,9 +263,7 @@ class CoNavWorld:
         mask[np.arange(len(rows)), 1 + n + cols] = False
         ok = valid_candidates(candidates, self.human_radius[rows, cols], others, other_radius, mask, self.config.reward.discomfort_distance_m)
         if self.layout.has_obstacles:
-            inside = inside_polygons(candidates, self.polygons.select(rows))
-            clearance = distance_to_obstacles(candidates, self.edges.select(rows), inside)
-            ok &= clearance > self.human_radius[rows, cols][:, None] + 0.1
+            ok &= clear_of_obstacles(candidates, self.human_radius[rows, cols], self.polygons.select(rows), self.edges.select(rows))
         found = ok.any(axis=1)
         # A human with no valid candidate keeps its goal and tries again next step (bounded work).
         first = np.argmax(ok, axis=1)
