@@ -71,7 +71,7 @@ import scipy.sparse as sparse
 
 from conav_drake.config import ConfigError, check_positive, check_range
 from conav_drake.control.geometry import closest_points_on_segments, regular_polygon_normals
-from conav_drake.control.state import CoNavState, check_velocity
+from conav_drake.control.state import CoNavBatch, CoNavState, check_velocity
 from conav_drake.platform import CONTACT_DISTANCE_M
 
 # Large finite bound instead of inf: OSQP clips at its OSQP_INFTY (1e30) anyway.
@@ -119,13 +119,16 @@ class SpeedLimit:
         check_positive("max_speed_mps", self.max_speed_mps)
 
 
-def speed_cap(max_speed_mps: float, limits: list[SpeedLimit], nearest_human_gap_m: float) -> float:
-    """v_cap: max_speed_mps, lowered by every speed-table entry the nearest human is within."""
-    cap = max_speed_mps
+def speed_cap(max_speed_mps: float, limits: list[SpeedLimit], nearest_human_gap_m):
+    """v_cap: max_speed_mps, lowered by every speed-table entry the nearest human is within.
+
+    `nearest_human_gap_m` may be a number or an array (one cap per entry).
+    """
+    gap = np.asarray(nearest_human_gap_m, dtype=float)
+    cap = np.full(gap.shape, float(max_speed_mps))
     for limit in limits:
-        if nearest_human_gap_m <= limit.within_m:
-            cap = min(cap, limit.max_speed_mps)
-    return cap
+        cap = np.where(gap <= limit.within_m, np.minimum(cap, limit.max_speed_mps), cap)
+    return float(cap) if cap.ndim == 0 else cap
 
 
 @dataclasses.dataclass
@@ -246,25 +249,48 @@ class FilterResult:
         return self.outcome in ("relaxed", "brake")
 
 
-class SafetyFilter:
-    """Holds the two OSQP problems (hard, soft), set up once; `filter(state, u_policy)` per tick."""
+@dataclasses.dataclass(frozen=True)
+class BatchConstraints:
+    """The hard rows of B ticks: a (B, m, 2), b (B, m) in the form a u >= b, speed caps (B,)."""
 
-    def __init__(self, config: SafetyFilterConfig | None = None) -> None:
+    a: np.ndarray
+    b: np.ndarray
+    speed_cap_mps: np.ndarray
+
+    def violations(self, u: np.ndarray) -> np.ndarray:
+        """(B,) max(0, max_j b_j - a_j u_b) for commands u (B, 2)."""
+        return np.maximum(0.0, np.max(self.b - np.einsum("bmi,bi->bm", self.a, u), axis=1))
+
+
+class SafetyFilter:
+    """The two OSQP problems (hard, soft) for each of `batch_size` episodes, set up once.
+
+    `filter(state, u_policy)` filters one tick (episode slot 0); `filter_batch(batch, u_policies)`
+    filters B ticks at once: the rows of all B problems are built with one set of numpy operations,
+    then each episode's OSQP pair is updated and solved, warm-started from that episode's previous
+    tick.
+    """
+
+    def __init__(self, config: SafetyFilterConfig | None = None, batch_size: int = 1) -> None:
         self.config = config or SafetyFilterConfig()
+        check_range("batch_size", batch_size, 1)
         c = self.config
+        self.batch_size = batch_size
         self._num_collision = c.max_humans + c.max_obstacles
         self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
         self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
         self._num_rows = self._num_collision + c.contact_polygon_sides + c.speed_polygon_sides
-        self._setup()
+        m = self._num_rows
+        self._contact_rows = slice(self._num_collision, self._num_collision + c.contact_polygon_sides)
+        self._speed_rows = slice(self._num_collision + c.contact_polygon_sides, m)
+        self._slots = [self._setup() for _ in range(batch_size)]
 
     # --- problem structure ---------------------------------------------------------------------
-    def _setup(self) -> None:
-        """Builds P, A (fixed sparsity) with placeholder values and calls OSQP setup once."""
+    def _setup(self) -> "_Slot":
+        """One episode's OSQP pair with fixed sparsity and placeholder values, set up once."""
         c = self.config
         nc, kc, m = self._num_collision, c.contact_polygon_sides, self._num_rows
         ns = nc + 1  # one slack per collision row, one for the whole contact polygon
-        self._num_vars = 2 + ns
         # The soft problem. Exact (L1) penalty on the slacks plus a small quadratic term: the weights
         # rank collisions above contact, and P stays well conditioned for ADMM (a huge quadratic
         # weight made OSQP need thousands of iterations).
@@ -278,138 +304,176 @@ class SafetyFilter:
         indices += [np.concatenate([nc + np.arange(kc), [m + nc]])]
         indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])])
         placeholder = np.ones(indptr[-1])
-        A = sparse.csc_matrix((placeholder, np.concatenate(indices), indptr), shape=(m + ns, self._num_vars))
-        self._q = np.concatenate([[0.0, 0.0], np.full(nc, c.collision_slack_weight), [c.contact_slack_weight]])
-        self._lower = np.concatenate([np.full(m, -_INF), np.zeros(ns)])
-        self._upper = np.full(m + ns, _INF)
-        self._solver = osqp.OSQP()
-        self._solver.setup(P, self._q, A, self._lower, self._upper, verbose=False,
-                           **dataclasses.asdict(c.osqp))
-        # The hard rows alone, without slacks (same row order; A's values are the first 2m of
-        # self._Ax), solved first. Solving the soft problem alone is not enough: a sliver between
-        # near-opposite rows can need multipliers above the slack weights, and the soft optimum
-        # then gives up a constraint that could be kept (measured: 2 of 10,000 ticks).
+        A = sparse.csc_matrix((placeholder, np.concatenate(indices), indptr), shape=(m + ns, 2 + ns))
+        slot = _Slot(
+            q=np.concatenate([[0.0, 0.0], np.full(nc, c.collision_slack_weight), [c.contact_slack_weight]]),
+            lower=np.concatenate([np.full(m, -_INF), np.zeros(ns)]),
+            upper=np.full(m + ns, _INF),
+            hard_upper=np.full(m, _INF),
+            # The values of A in CSC order: [u_x column, u_y column, slack ones]; the hard problem's
+            # A values are the first 2m of them.
+            Ax=placeholder.copy(),
+            soft=osqp.OSQP(),
+            hard=osqp.OSQP(),
+        )
+        slot.soft.setup(P, slot.q, A, slot.lower, slot.upper, verbose=False, **dataclasses.asdict(c.osqp))
+        # The hard rows alone, without slacks (same row order), solved first. Solving the soft
+        # problem alone is not enough: a sliver between near-opposite rows can need multipliers
+        # above the slack weights, and the soft optimum then gives up a constraint that could be
+        # kept (measured: 2 of 10,000 ticks).
         hard_A = sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2))
-        self._hard_solver = osqp.OSQP()
-        self._hard_solver.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
-                                np.full(m, _INF), verbose=False, **dataclasses.asdict(c.osqp))
-        self._hard_upper = np.full(m, _INF)
-        # The values of A in CSC order: [u_x column, u_y column, slack ones]. self._a is a (2, m)
-        # view of the first part and self._b of the constraint part of l, so writing constraint
-        # rows writes the in-place update directly.
-        self._Ax = placeholder.copy()
-        self._a = self._Ax[: 2 * m].reshape(2, m)
-        self._b = self._lower[:m]
-        self._contact_rows = slice(nc, nc + kc)
-        self._speed_rows = slice(nc + kc, m)
+        slot.hard.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
+                        slot.hard_upper, verbose=False, **dataclasses.asdict(c.osqp))
+        return slot
 
-    def _collision_rows(self, state: CoNavState, start: int, count: int, centres, velocities, clearances) -> float:
-        """Fills up to `count` collision rows from `start` for the nearest discs; returns the nearest gap."""
-        if count == 0 or len(centres) == 0:
-            return math.inf
-        offsets = state.robot_position - centres
-        distances = np.sqrt(np.einsum("ij,ij->i", offsets, offsets))
-        gaps = distances - state.robot_radius - clearances
-        # The nearest `count`, kept in input order so a row keeps its human from tick to tick
-        # (OSQP warm-starts each row's dual from the previous tick).
-        if len(gaps) > count:
-            nearest = np.sort(np.argpartition(gaps, count - 1)[:count])
-            offsets, distances, gaps = offsets[nearest], distances[nearest], gaps[nearest]
+    def _collision_rows(self, a, b, start, count, robot, radius, centres, velocities, clearances, valid) -> np.ndarray:
+        """Writes up to `count` rows per episode from `start` for the nearest valid discs.
+
+        centres (B, K, 2), velocities (B, K, 2) or None, clearances (B, K), valid (B, K).
+        Returns the nearest gap per episode (inf where none is valid).
+        """
+        if count == 0 or centres.shape[1] == 0:
+            return np.full(len(robot), np.inf)
+        offsets = robot[:, None, :] - centres
+        distances = np.sqrt(np.sum(offsets * offsets, axis=-1))
+        gaps = np.where(valid, distances - radius[:, None] - clearances, np.inf)
+        nearest_gap = gaps.min(axis=1)
+        if gaps.shape[1] > count:
+            # The nearest `count`, kept in input order so a row keeps its human from tick to tick
+            # (OSQP warm-starts each row's dual from the previous tick).
+            keep = np.sort(np.argpartition(gaps, count - 1, axis=1)[:, :count], axis=1)
+            offsets = np.take_along_axis(offsets, keep[..., None], axis=1)
+            distances = np.take_along_axis(distances, keep, axis=1)
+            gaps = np.take_along_axis(gaps, keep, axis=1)
             if velocities is not None:
-                velocities = velocities[nearest]
+                velocities = np.take_along_axis(velocities, keep[..., None], axis=1)
         # A centre on the robot's own gives no direction: any unit normal is a valid row.
         degenerate = distances < 1e-9
         if degenerate.any():
-            offsets[degenerate], distances[degenerate] = _DEGENERATE_NORMAL, 1.0
-        normals = offsets / distances[:, None]
-        rows = slice(start, start + len(distances))
-        self._a[:, rows] = normals.T
-        self._b[rows] = -self.config.collision_decay / self.config.dt_s * gaps
+            offsets = np.where(degenerate[..., None], _DEGENERATE_NORMAL, offsets)
+            distances = np.where(degenerate, 1.0, distances)
+        normals = offsets / distances[..., None]
+        used = np.isfinite(gaps)
+        bound = -self.config.collision_decay / self.config.dt_s * np.where(used, gaps, 0.0)
         if velocities is not None:
-            self._b[rows] += np.einsum("ij,ij->i", normals, velocities)
-        return float(np.min(gaps))
+            bound = bound + np.sum(normals * velocities, axis=-1)
+        rows = slice(start, start + gaps.shape[1])
+        a[:, rows] = np.where(used[..., None], normals, 0.0)
+        b[:, rows] = np.where(used, bound, -_INF)
+        return nearest_gap
 
-    def constraints(self, state: CoNavState, u_policy: np.ndarray) -> LinearConstraints:
-        """The hard constraint rows a u >= b for this state (module docstring gives their form)."""
+    def batch_constraints(self, batch: CoNavBatch, u_policies: np.ndarray) -> BatchConstraints:
+        """The hard rows a u >= b of B ticks (module docstring gives their form)."""
         c = self.config
-        nc = self._num_collision
-        self._a[:, :nc] = 0.0
-        self._b[:nc] = -_INF
+        size = batch.size
+        a = np.zeros((size, self._num_rows, 2))
+        b = np.full((size, self._num_rows), -_INF)
+        robot, radius = batch.robot_position, batch.robot_radius
         # Collision rows: the nearest humans, then the nearest obstacle points (velocity 0).
-        mask = state.human_mask
-        human_radii = state.human_radii[mask]
         nearest_human = self._collision_rows(
-            state, 0, c.max_humans, state.human_positions[mask], state.human_velocities[mask],
-            human_radii + c.human_margin_m,
+            a, b, 0, c.max_humans, robot, radius, batch.human_positions, batch.human_velocities,
+            batch.human_radii + c.human_margin_m, batch.human_mask,
         )
-        obstacles = state.obstacle_points
-        if len(state.obstacle_segments):
-            segment_points = closest_points_on_segments(state.robot_position, state.obstacle_segments)
-            obstacles = np.concatenate([obstacles, segment_points])
-        self._collision_rows(state, c.max_humans, c.max_obstacles, obstacles, None, c.obstacle_margin_m)
+        obstacles = np.concatenate([batch.obstacle_points,
+                                    closest_points_on_segments(robot, batch.obstacle_segments)], axis=1)
+        obstacle_valid = np.concatenate([batch.point_mask, batch.segment_mask], axis=1)
+        self._collision_rows(a, b, c.max_humans, c.max_obstacles, robot, radius, obstacles, None,
+                             np.full(obstacle_valid.shape, c.obstacle_margin_m), obstacle_valid)
 
-        # Contact rows: the inscribed polygon of the CBF disc (in u) around v_p - d/dt.
-        if state.patient_position is not None:
-            d = state.handle_position() - state.patient_position
-            radius = c.contact_distance_m - c.contact_margin_m
-            rho = c.contact_decay * radius + (1.0 - c.contact_decay) * math.hypot(d[0], d[1])
-            # A vertex of the polygon points from the disc's centre towards u_policy, where the
-            # projection onto the disc lands when the contact row alone is active.
-            centre = state.patient_velocity - d / c.dt_s
-            m = regular_polygon_normals(
-                c.contact_polygon_sides, math.atan2(u_policy[1] - centre[1], u_policy[0] - centre[0])
-            )
-            self._a[:, self._contact_rows] = -m.T
-            self._b[self._contact_rows] = (m @ d - rho * self._contact_shrink) / c.dt_s - m @ state.patient_velocity
-        else:
-            self._b[self._contact_rows] = -_INF
+        # Contact rows: the inscribed polygon of the CBF disc (in u) around v_p - d/dt, with a
+        # vertex pointing from the disc's centre towards u_policy, where the projection onto the
+        # disc lands when the contact row alone is active.
+        d = batch.handle_positions() - batch.patient_position
+        radius_c = c.contact_distance_m - c.contact_margin_m
+        rho = c.contact_decay * radius_c + (1.0 - c.contact_decay) * np.linalg.norm(d, axis=1)
+        centre = batch.patient_velocity - d / c.dt_s
+        towards = u_policies - centre
+        m = regular_polygon_normals(c.contact_polygon_sides, np.arctan2(towards[:, 1], towards[:, 0]))
+        a[:, self._contact_rows] = -m
+        contact_bound = (np.einsum("bki,bi->bk", m, d) - (rho * self._contact_shrink)[:, None]) / c.dt_s
+        contact_bound -= np.einsum("bki,bi->bk", m, batch.patient_velocity)
+        b[:, self._contact_rows] = np.where(batch.patient_known[:, None], contact_bound, -_INF)
 
-        # Speed rows; the gap the speed table uses has no safety margin in it.
+        # Speed rows, a vertex along u_policy: a command that is only too fast is scaled back to
+        # exactly v_cap. The gap the speed table uses has no safety margin in it.
         cap = speed_cap(c.max_speed_mps, c.speed_limits, nearest_human + c.human_margin_m)
-        # A vertex along u_policy: a command that is only too fast is scaled back to exactly v_cap.
-        speed_normals = regular_polygon_normals(c.speed_polygon_sides, math.atan2(u_policy[1], u_policy[0]))
-        self._a[:, self._speed_rows] = -speed_normals.T
-        self._b[self._speed_rows] = -cap * self._speed_shrink
-        return LinearConstraints(self._a.T.copy(), self._b.copy(), nc, c.contact_polygon_sides, cap)
+        a[:, self._speed_rows] = -regular_polygon_normals(
+            c.speed_polygon_sides, np.arctan2(u_policies[:, 1], u_policies[:, 0])
+        )
+        b[:, self._speed_rows] = -(cap * self._speed_shrink)[:, None]
+        return BatchConstraints(a, b, cap)
 
-    # --- one tick ------------------------------------------------------------------------------
-    def filter(self, state: CoNavState, u_policy) -> FilterResult:
-        """The safe velocity for this tick. Raises ValueError only for invalid u_policy."""
-        c = self.config
+    def constraints(self, state: CoNavState, u_policy) -> LinearConstraints:
+        """The hard rows a u >= b of one tick."""
         u_policy = check_velocity("u_policy", u_policy)
-        rows = self.constraints(state, u_policy)
-        if rows.violation(u_policy) <= _PASS_TOLERANCE:
-            return FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, rows.speed_cap_mps, "not run", 0, 0.0)
+        rows = self.batch_constraints(CoNavBatch.stack([state]), u_policy[None])
+        return LinearConstraints(rows.a[0], rows.b[0], self._num_collision, self.config.contact_polygon_sides,
+                                 float(rows.speed_cap_mps[0]))
 
-        self._q[:2] = -2.0 * u_policy
-        # self._Ax and self._b hold this tick's rows (written by constraints()); unused rows are -1e30.
+    # --- ticks ---------------------------------------------------------------------------------
+    def filter(self, state: CoNavState, u_policy) -> FilterResult:
+        """The safe velocity for one tick (episode slot 0). Raises ValueError only for invalid u_policy."""
+        u_policy = check_velocity("u_policy", u_policy)
+        return self.filter_batch(CoNavBatch.stack([state]), u_policy[None])[0]
+
+    def filter_batch(self, batch: CoNavBatch, u_policies) -> list[FilterResult]:
+        """The safe velocities of B ticks, one per episode slot (B <= batch_size)."""
+        c = self.config
+        u_policies = np.asarray(u_policies, dtype=np.float64)
+        if u_policies.shape != (batch.size, 2) or not np.all(np.isfinite(u_policies)):
+            raise ValueError(f"u_policy: must be finite with shape ({batch.size}, 2), got {u_policies!r}")
+        if batch.size > self.batch_size:
+            raise ValueError(f"batch: {batch.size} ticks for a filter of batch_size {self.batch_size}")
+        rows = self.batch_constraints(batch, u_policies)
+        violations = rows.violations(u_policies)
         # Rows no u inside the speed disc can violate (b <= -cap |a|; the speed polygon lies in
         # that disc) are dropped from OSQP's copy: exact, and fewer near-redundant rows let ADMM
-        # converge in fewer iterations.
-        soft = slice(0, self._num_collision + c.contact_polygon_sides)
-        norms = np.sqrt(np.einsum("ij,ij->j", self._a[:, soft], self._a[:, soft]))
-        self._b[soft] = np.where(self._b[soft] <= -rows.speed_cap_mps * norms, -_INF, self._b[soft])
+        # converge in fewer iterations. (The checks use the full rows.)
+        soft = slice(0, self._speed_rows.start)
+        norms = np.linalg.norm(rows.a[:, soft], axis=-1)
+        screened = rows.b.copy()
+        screened[:, soft] = np.where(rows.b[:, soft] <= -rows.speed_cap_mps[:, None] * norms, -_INF, rows.b[:, soft])
+        m = self._num_rows
+        results = []
+        for i in range(batch.size):
+            u_policy, cap = u_policies[i], float(rows.speed_cap_mps[i])
+            if violations[i] <= _PASS_TOLERANCE:
+                results.append(FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, cap, "not run", 0, 0.0))
+                continue
+            slot = self._slots[i]
+            slot.q[:2] = -2.0 * u_policy
+            slot.Ax[:m] = rows.a[i, :, 0]
+            slot.Ax[m: 2 * m] = rows.a[i, :, 1]
+            slot.lower[:m] = screened[i]
+            a_i, b_i = rows.a[i], rows.b[i]
 
-        # Stage 1: the hard rows alone. Feasible ticks end here, exactly on the hard optimum.
-        hard, solve_time, iterations = self._solve(
-            self._hard_solver, q=self._q[:2], l=self._b, u=self._hard_upper, Ax=self._Ax[: 2 * self._num_rows]
-        )
-        if hard.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
-            u = np.array(hard.x)
-            violation = rows.violation(u)
-            if np.all(np.isfinite(u)) and violation <= c.feasibility_tolerance:
-                return self._result(u, u_policy, "optimal", violation, rows, hard.info.status, iterations, solve_time)
-        # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
-        result, soft_time, soft_iterations = self._solve(
-            self._solver, q=self._q, l=self._lower, u=self._upper, Ax=self._Ax
-        )
-        solve_time += soft_time
-        iterations += soft_iterations
-        u = np.array(result.x[:2]) if result.x is not None else np.full(2, np.nan)
-        solved = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(u))
-        if not solved or c.on_infeasible == "brake":
-            return self._result(np.zeros(2), u_policy, "brake", None, rows, result.info.status, iterations, solve_time)
-        return self._result(u, u_policy, "relaxed", rows.violation(u), rows, result.info.status, iterations, solve_time)
+            def violation(u: np.ndarray) -> float:
+                return float(max(0.0, np.max(b_i - a_i @ u)))
+
+            # Stage 1: the hard rows alone. Feasible ticks end here, exactly on the hard optimum.
+            hard, solve_time, iterations = self._solve(
+                slot.hard, q=slot.q[:2], l=slot.lower[:m], u=slot.hard_upper, Ax=slot.Ax[: 2 * m]
+            )
+            if hard.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
+                u = np.array(hard.x)
+                if np.all(np.isfinite(u)) and violation(u) <= c.feasibility_tolerance:
+                    results.append(self._result(u, u_policy, "optimal", violation(u), cap, hard.info.status,
+                                                iterations, solve_time))
+                    continue
+            # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
+            soft_result, soft_time, soft_iterations = self._solve(
+                slot.soft, q=slot.q, l=slot.lower, u=slot.upper, Ax=slot.Ax
+            )
+            solve_time += soft_time
+            iterations += soft_iterations
+            u = np.array(soft_result.x[:2]) if soft_result.x is not None else np.full(2, np.nan)
+            solved = soft_result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(u))
+            outcome = "relaxed" if solved and c.on_infeasible == "relax" else "brake"
+            if outcome == "brake":
+                u = np.zeros(2)
+            results.append(self._result(u, u_policy, outcome, violation(u), cap, soft_result.info.status,
+                                        iterations, solve_time))
+        return results
 
     def _solve(self, solver, **data):
         """update + solve; a second pass to refine_eps when polishing missed the active set."""
@@ -429,10 +493,20 @@ class SafetyFilter:
             iterations += result.info.iter
         return result, solve_time, iterations
 
-    def _result(self, u, u_policy, outcome, violation, rows, status, iterations, solve_time) -> FilterResult:
+    def _result(self, u, u_policy, outcome, violation, cap, status, iterations, solve_time) -> FilterResult:
         deviation = float(np.linalg.norm(u - u_policy))
-        return FilterResult(
-            u, u_policy, deviation > self.config.intervention_tolerance_mps, deviation, outcome,
-            rows.violation(u) if violation is None else violation, rows.speed_cap_mps, status, iterations, solve_time,
-        )
+        return FilterResult(u, u_policy, deviation > self.config.intervention_tolerance_mps, deviation, outcome,
+                            violation, cap, status, iterations, solve_time)
 
+
+@dataclasses.dataclass
+class _Slot:
+    """One episode's OSQP problems and the buffers their in-place updates read."""
+
+    q: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    hard_upper: np.ndarray
+    Ax: np.ndarray
+    soft: object
+    hard: object

@@ -113,3 +113,129 @@ class CoNavState:
 def check_velocity(name: str, value) -> np.ndarray:
     """A finite (2,) velocity command, or ValueError naming `name`."""
     return _as_array(name, value, (2,))
+
+
+@dataclasses.dataclass(frozen=True)
+class CoNavBatch:
+    """B ticks (one per episode) as padded arrays, for the batched safety filter.
+
+    Fields as in CoNavState with a leading batch axis; ragged lists are padded and masked:
+    human_* (B, N, ...) with human_mask, obstacle_points (B, P, 2) with point_mask,
+    obstacle_segments (B, S, 2, 2) with segment_mask; patient_known (B,) is False where there is
+    no patient estimate (patient_position is then ignored). Build one with `from_arrays`
+    (validates every field, errors name it) or `stack` (from already validated CoNavStates).
+    """
+
+    robot_position: np.ndarray
+    robot_heading: np.ndarray
+    robot_radius: np.ndarray
+    human_positions: np.ndarray
+    human_velocities: np.ndarray
+    human_radii: np.ndarray
+    human_mask: np.ndarray
+    obstacle_points: np.ndarray
+    point_mask: np.ndarray
+    obstacle_segments: np.ndarray
+    segment_mask: np.ndarray
+    patient_position: np.ndarray
+    patient_known: np.ndarray
+    patient_velocity: np.ndarray
+    handle_in_base: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.robot_position)
+
+    @staticmethod
+    def from_arrays(*, robot_position, robot_heading, robot_radius, human_positions, human_velocities,
+                    human_radii, human_mask, obstacle_segments, segment_mask, patient_position,
+                    patient_velocity, patient_known=None, obstacle_points=None, point_mask=None,
+                    handle_in_base=None) -> "CoNavBatch":
+        robot_position = _as_array("robot_position", robot_position, (None, 2))
+        b = len(robot_position)
+        human_positions = _as_array("human_positions", human_positions, (b, None, 2))
+        n = human_positions.shape[1]
+        obstacle_segments = _as_array("obstacle_segments", obstacle_segments, (b, None, 2, 2))
+        points = np.zeros((b, 0, 2)) if obstacle_points is None else obstacle_points
+        points = _as_array("obstacle_points", points, (b, None, 2))
+        batch = CoNavBatch(
+            robot_position=robot_position,
+            robot_heading=_as_array("robot_heading", np.broadcast_to(robot_heading, (b,)), (b,)),
+            robot_radius=_as_array("robot_radius", np.broadcast_to(robot_radius, (b,)), (b,)),
+            human_positions=human_positions,
+            human_velocities=_as_array("human_velocities", human_velocities, (b, n, 2)),
+            human_radii=_as_array("human_radii", human_radii, (b, n)),
+            human_mask=_as_mask("human_mask", human_mask, (b, n)),
+            obstacle_points=points,
+            point_mask=_as_mask("point_mask", np.ones(points.shape[:2], bool) if point_mask is None else point_mask,
+                                points.shape[:2]),
+            obstacle_segments=obstacle_segments,
+            segment_mask=_as_mask("segment_mask", segment_mask, obstacle_segments.shape[:2]),
+            patient_position=_as_array("patient_position", patient_position, (b, 2)),
+            patient_known=_as_mask("patient_known", np.ones(b, bool) if patient_known is None else patient_known, (b,)),
+            patient_velocity=_as_array("patient_velocity", patient_velocity, (b, 2)),
+            handle_in_base=_as_array(
+                "handle_in_base", np.broadcast_to(HANDLE_IN_BASE[:2] if handle_in_base is None else handle_in_base, (b, 2)),
+                (b, 2),
+            ),
+        )
+        if np.any(batch.robot_radius <= 0):
+            raise ValueError(f"robot_radius: must be > 0, got {batch.robot_radius!r}")
+        if np.any(batch.human_radii < 0):
+            raise ValueError("human_radii: must be >= 0")
+        return batch
+
+    @staticmethod
+    def stack(states: list[CoNavState]) -> "CoNavBatch":
+        """Pads validated states into one batch (ragged humans / obstacles masked)."""
+        b = len(states)
+
+        def padded(name: str, tail: tuple[int, ...]):
+            values = [getattr(s, name) for s in states]
+            width = max((len(v) for v in values), default=0)
+            out = np.zeros((b, width, *tail))
+            mask = np.zeros((b, width), dtype=bool)
+            for i, v in enumerate(values):
+                out[i, : len(v)] = v
+                mask[i, : len(v)] = True
+            return out, mask
+
+        humans, present = padded("human_positions", (2,))
+        velocities, _ = padded("human_velocities", (2,))
+        radii, _ = padded("human_radii", ())
+        human_mask = np.zeros_like(present)
+        for i, s in enumerate(states):
+            human_mask[i, : len(s.human_mask)] = s.human_mask
+        points, point_mask = padded("obstacle_points", (2,))
+        segments, segment_mask = padded("obstacle_segments", (2, 2))
+        known = np.array([s.patient_position is not None for s in states])
+        return CoNavBatch(
+            robot_position=np.stack([s.robot_position for s in states]),
+            robot_heading=np.array([s.robot_heading for s in states]),
+            robot_radius=np.array([s.robot_radius for s in states]),
+            human_positions=humans,
+            human_velocities=velocities,
+            human_radii=radii,
+            human_mask=human_mask,
+            obstacle_points=points,
+            point_mask=point_mask,
+            obstacle_segments=segments,
+            segment_mask=segment_mask,
+            patient_position=np.stack([np.zeros(2) if s.patient_position is None else s.patient_position for s in states]),
+            patient_known=known,
+            patient_velocity=np.stack([s.patient_velocity for s in states]),
+            handle_in_base=np.stack([s.handle_in_base for s in states]),
+        )
+
+    def handle_positions(self) -> np.ndarray:
+        """(B, 2) handles in the world frame."""
+        c, s = np.cos(self.robot_heading), np.sin(self.robot_heading)
+        hx, hy = self.handle_in_base[:, 0], self.handle_in_base[:, 1]
+        return self.robot_position + np.stack([c * hx - s * hy, s * hx + c * hy], axis=1)
+
+
+def _as_mask(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    mask = np.asarray(value)
+    if mask.shape != tuple(shape) or mask.dtype != bool:
+        raise ValueError(f"{name}: must be a bool array of shape {tuple(shape)}, got {mask.dtype} {mask.shape}")
+    return mask

@@ -22,26 +22,49 @@ import numpy as np
 from conav_drake.control.mpc import MpcConfig, MpcController
 from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStop, SafetyStopConfig
-from conav_drake.control.state import CoNavState
+from conav_drake.control.state import CoNavBatch, CoNavState
 from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 
 HumanSource = Literal["truth", "belief"]
 
 
-def episode_states(world, observation, human_source: HumanSource = "truth",
-                   sensing_range_m: float = LIDAR_RANGE_MAX_M) -> list[CoNavState]:
-    """One CoNavState per episode of `world` (see the module docstring for what each field holds)."""
+def _crowd(world, human_source: HumanSource, sensing_range_m: float):
+    """(positions, velocities, mask) of the humans the safety layer knows about (module docstring)."""
     if human_source == "truth":
         positions, velocities = world.human_position, world.human_velocity
         in_range = np.linalg.norm(positions - world.robot_position[:, None], axis=-1) <= sensing_range_m
-        masks = world.human_present & in_range
-    elif human_source == "belief":
-        positions, velocities = world.last_seen[..., :2], world.last_seen[..., 2:]
-        masks = world.human_present
-    else:
-        raise ValueError(f"human_source: must be 'truth' or 'belief', got {human_source!r}")
+        return positions, velocities, world.human_present & in_range
+    if human_source == "belief":
+        return world.last_seen[..., :2], world.last_seen[..., 2:], world.human_present
+    raise ValueError(f"human_source: must be 'truth' or 'belief', got {human_source!r}")
+
+
+def episode_batch(world, observation, human_source: HumanSource = "truth",
+                  sensing_range_m: float = LIDAR_RANGE_MAX_M) -> CoNavBatch:
+    """All episodes of `world` as one CoNavBatch (see the module docstring for what it holds)."""
+    positions, velocities, mask = _crowd(world, human_source, sensing_range_m)
     edges = world.edges
-    radius = world.config.robot.radius_m
+    return CoNavBatch.from_arrays(
+        robot_position=world.robot_position,
+        robot_heading=world.robot_heading,
+        robot_radius=world.config.robot.radius_m,
+        human_positions=positions,
+        human_velocities=velocities,
+        human_radii=world.human_radius,
+        human_mask=mask,
+        obstacle_segments=np.stack([edges.start, edges.end], axis=2),
+        segment_mask=edges.mask,
+        patient_position=world.patient_position,
+        patient_velocity=np.asarray(observation["patient_velocity"], dtype=float),
+        handle_in_base=np.asarray(HANDLE_IN_BASE[:2]),
+    )
+
+
+def episode_states(world, observation, human_source: HumanSource = "truth",
+                   sensing_range_m: float = LIDAR_RANGE_MAX_M) -> list[CoNavState]:
+    """One CoNavState per episode of `world` (the MPC plans one episode at a time)."""
+    positions, velocities, masks = _crowd(world, human_source, sensing_range_m)
+    edges = world.edges
     gait = np.asarray(observation["patient_velocity"], dtype=float)
     states = []
     for b in range(world.num_envs):
@@ -50,7 +73,7 @@ def episode_states(world, observation, human_source: HumanSource = "truth",
             CoNavState(
                 robot_position=world.robot_position[b],
                 robot_heading=float(world.robot_heading[b]),
-                robot_radius=radius,
+                robot_radius=world.config.robot.radius_m,
                 human_positions=positions[b],
                 human_velocities=velocities[b],
                 human_radii=world.human_radius[b],
@@ -65,28 +88,26 @@ def episode_states(world, observation, human_source: HumanSource = "truth",
 
 
 class FilterLayer:
-    """One SafetyFilter per episode (each keeps its own warm start); records what it did."""
+    """The batched SafetyFilter over the world's episodes (one warm-started OSQP pair each)."""
 
     def __init__(self, world, config: SafetyFilterConfig, human_source: HumanSource = "truth"):
         self.world, self.human_source = world, human_source
-        self.filters = [SafetyFilter(config) for _ in range(world.num_envs)]
+        self.safety_filter = SafetyFilter(config, batch_size=world.num_envs)
         self.calls = 0
         self.interventions = 0
         self.outcomes: collections.Counter = collections.Counter()
         self.solve_times_s: list[float] = []
 
     def __call__(self, observation, actions: np.ndarray) -> np.ndarray:
-        states = episode_states(self.world, observation, self.human_source)
-        safe = np.empty_like(actions, dtype=float)
-        for b, (safety_filter, state) in enumerate(zip(self.filters, states)):
-            result = safety_filter.filter(state, actions[b])
-            safe[b] = result.u
+        batch = episode_batch(self.world, observation, self.human_source)
+        results = self.safety_filter.filter_batch(batch, actions)
+        for result in results:
             self.calls += 1
             self.interventions += result.intervened
             self.outcomes[result.outcome] += 1
             if result.outcome != "pass":
                 self.solve_times_s.append(result.solve_time_s)
-        return safe
+        return np.stack([result.u for result in results])
 
     def stats(self) -> dict:
         return {

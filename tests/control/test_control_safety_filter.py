@@ -199,3 +199,38 @@ def test_c_level_prints_during_solves_are_silenced(capfd):
         libc.printf(b"Polishing not needed - no active set detected at optimal point\n")
     print("after", flush=True)
     assert capfd.readouterr().out == "after\n"
+
+
+def test_a_batch_gives_the_same_commands_as_one_tick_at_a_time():
+    from conav_drake.control.state import CoNavBatch
+
+    ticks = []
+    recorder = SafetyFilter()
+    for state, u_policy, _goal in closed_loop_problems(np.random.default_rng(5), 40, lambda s, u, g: recorder.filter(s, u).u):
+        ticks.append((state, u_policy))
+    batched = SafetyFilter(batch_size=len(ticks)).filter_batch(
+        CoNavBatch.stack([t[0] for t in ticks]), np.array([t[1] for t in ticks])
+    )
+    one_by_one = [SafetyFilter().filter(*tick) for tick in ticks]
+    assert [r.outcome for r in batched] == [r.outcome for r in one_by_one]
+    np.testing.assert_allclose([r.u for r in batched], [r.u for r in one_by_one], atol=1e-9)
+
+
+def test_batch_arrays_are_validated_naming_the_field():
+    from conav_drake.control.state import CoNavBatch
+
+    fields = dict(robot_position=np.zeros((2, 2)), robot_heading=0.0, robot_radius=0.6,
+                  human_positions=np.ones((2, 3, 2)), human_velocities=np.zeros((2, 3, 2)),
+                  human_radii=np.full((2, 3), 0.3), human_mask=np.ones((2, 3), bool),
+                  obstacle_segments=np.zeros((2, 1, 2, 2)), segment_mask=np.ones((2, 1), bool),
+                  patient_position=np.zeros((2, 2)), patient_velocity=np.zeros((2, 2)))
+    assert CoNavBatch.from_arrays(**fields).size == 2
+    for name in ("human_velocities", "patient_position"):
+        bad = dict(fields)
+        bad[name] = np.full_like(fields[name], np.nan)
+        with pytest.raises(ValueError, match=name):
+            CoNavBatch.from_arrays(**bad)
+    with pytest.raises(ValueError, match="human_mask"):
+        CoNavBatch.from_arrays(**{**fields, "human_mask": np.ones((2, 3))})
+    with pytest.raises(ValueError, match="u_policy"):
+        SafetyFilter(batch_size=2).filter_batch(CoNavBatch.from_arrays(**fields), np.zeros((2, 3)))
