@@ -43,6 +43,7 @@ from conav_drake.scene import add_static_obstacles
 CHOICES = {
     "perception": ("ground_truth", "ekf"),
     "crowd_geometry": ("legs", "cylinder"),
+    "detector": ("unet", "classical"),
 }
 STAGE_OFFSET_S = 0.001  # between consecutive pipeline stages within a control tick
 
@@ -59,6 +60,7 @@ class CoNavDiagramConfig:
     filter: bool = True  # the OSQP safety filter between the policy and the base
     stop: bool = True  # the Fig. 8 safety stop
     perception: str = "ekf"  # "ekf": lidar -> legs -> EKF; "ground_truth": the true patient
+    detector: str = "unet"  # the leg detector of the "ekf" perception: "unet" or "classical"
     crowd_geometry: str = "legs"
     lidar_noise: bool = True
     lidar_period_s: float = 0.1
@@ -198,7 +200,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         from conav_drake.systems.gait_ekf import GaitEkf
         from conav_drake.systems.leg_detector import LegDetector
 
-        detector = add("leg_detector", LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S))
+        detector = add("leg_detector", LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S, detector=config.detector))
         builder.Connect(lidars["rear_lidar"].get_output_port(0), detector.get_input_port(0))
         ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S))
         builder.Connect(detector.get_output_port(0), ekf.get_input_port(0))

@@ -39,12 +39,13 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    import numpy as np
+    import torch
 
     from conav_drake.config import ConfigError
     from conav_drake.diagram import load_diagram_config, run_episode
     from conav_drake.plots import plot_episode
 
+    torch.set_num_threads(1)  # small networks: one thread is fastest and leaves the other core free
     if args.episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
     config = load_diagram_config(

@@ -1,0 +1,91 @@
+"""LegDetector and GaitEkf LeafSystems on the co-navigation plant's rear scan."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conav_drake import platform
+from conav_drake.perception.lidar import LidarModel
+from conav_drake.robot import frame_pose, set_default_start_state
+from conav_drake.systems.gait_ekf import GaitEkf
+from conav_drake.systems.leg_detector import LegDetector
+from conav_drake.systems.planar_lidar import PlanarLidar
+
+from .conftest import build_scene
+
+
+@pytest.fixture(scope="module")
+def rear_scan():
+    builder, plant, scene_graph, robot, patient = build_scene(obstacles=False)
+    lidar = builder.AddSystem(PlanarLidar(plant, scene_graph.model_inspector(), robot.rear_lidar_frame, noisy=False, excluded_bodies=robot.bodies))
+    builder.Connect(scene_graph.get_query_output_port(), lidar.get_input_port(0))
+    builder.Connect(plant.get_body_poses_output_port(), lidar.get_input_port(1))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    set_default_start_state(plant, pc, robot, patient)
+    lc = lidar.GetMyMutableContextFromRoot(context)
+    lidar.ExecuteForcedEvents(lc)
+    hands = frame_pose(plant, pc, patient.hands_frame).translation()[:2]
+    return lidar.get_output_port(0).Eval(lc).copy(), hands
+
+
+@pytest.mark.parametrize("kind", ["unet", "classical"])
+def test_detector_finds_the_patients_two_legs(rear_scan, kind):
+    ranges, _ = rear_scan
+    detector = LegDetector(LidarModel(), period_s=0.1, detector=kind)
+    context = detector.CreateDefaultContext()
+    detector.get_input_port(0).FixValue(context, ranges)
+    detector.ExecuteForcedEvents(context)
+    slots = detector.get_output_port(0).Eval(context).reshape(-1, 3)
+    found = slots[np.all(np.isfinite(slots), axis=1)]
+    confident = found[found[:, 2] >= 0.5]
+    assert len(confident) == 2, found
+    # Legs at (-0.99, +-0.10) in the world = {R}; in the rear lidar frame x = 0.597, y = -+0.10.
+    expected = np.array([[0.597, 0.10], [0.597, -0.10]])
+    for leg in expected:
+        assert np.min(np.linalg.norm(confident[:, :2] - leg, axis=1)) < 0.05
+
+
+def test_empty_scan_reports_no_legs():
+    detector = LegDetector(LidarModel(), period_s=0.1)
+    context = detector.CreateDefaultContext()
+    detector.get_input_port(0).FixValue(context, np.full(platform.LIDAR_NUM_BEAMS, platform.LIDAR_RANGE_MAX_M))
+    detector.ExecuteForcedEvents(context)
+    assert np.all(np.isnan(detector.get_output_port(0).Eval(context)))
+    with pytest.raises(ValueError, match="detector"):
+        LegDetector(LidarModel(), period_s=0.1, detector="radar")
+
+
+def test_ekf_acquires_the_patient_and_coasts_without_detections(rear_scan):
+    ranges, hands = rear_scan
+    detector = LegDetector(LidarModel(), period_s=0.1)
+    dc = detector.CreateDefaultContext()
+    detector.get_input_port(0).FixValue(dc, ranges)
+    detector.ExecuteForcedEvents(dc)
+    detections = detector.get_output_port(0).Eval(dc).copy()
+    ekf = GaitEkf(period_s=0.1)
+    context = ekf.CreateDefaultContext()
+    ekf.get_input_port(1).FixValue(context, np.zeros(6))  # the robot stands at the origin
+    ekf.get_input_port(0).FixValue(context, np.full_like(detections, np.nan))
+    ekf.ExecuteForcedEvents(context)
+    estimate = ekf.get_output_port(0).Eval(context)
+    assert np.all(np.isnan(estimate[:2])) and ekf.get_output_port(1).Eval(context)[0] == 0  # no patient
+    ekf.get_input_port(0).FixValue(context, detections)
+    for _ in range(20):
+        ekf.ExecuteForcedEvents(context)
+    estimate = ekf.get_output_port(0).Eval(context)
+    assert np.linalg.norm(estimate[:2] - hands) < 0.05  # the hands, via the leg midpoint + reach
+    assert np.linalg.norm(estimate[2:]) < 0.1  # standing still
+    status = ekf.get_output_port(1).Eval(context)
+    assert status[0] == 1  # tracking
+    # Legs hidden for 2 s: the filter coasts with a growing covariance, then still reports.
+    ekf.get_input_port(0).FixValue(context, np.full_like(detections, np.nan))
+    spreads = []
+    for _ in range(20):
+        ekf.ExecuteForcedEvents(context)
+        spreads.append(ekf.get_output_port(1).Eval(context)[1])
+    assert ekf.get_output_port(1).Eval(context)[0] == 2  # coasting
+    assert np.all(np.diff(spreads) > 0)
+    assert np.all(np.isfinite(ekf.get_output_port(0).Eval(context)))
