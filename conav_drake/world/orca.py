@@ -88,47 +88,42 @@ def _linear_program2(lines: _Lines, radius, opt_velocity, direction_opt: bool):
         return start, start_ok
     # Only rows whose start point violates a line need the line candidates, and the optimum lies
     # on one of the lines the start violates (were it only on satisfied lines, the start, optimal
-    # without them, would be optimal with them): candidates i range over the violated lines.
-    rows = np.flatnonzero(~start_ok)
-    violated = violated[rows]
-    count = int(violated.sum(axis=1).max())
-    order = np.argsort(~violated, axis=1, kind="stable")[:, :count]  # violated lines first
-    cand_valid = np.take_along_axis(violated, order, axis=1)
-    px, py, dx, dy, valid = px[rows], py[rows], dx[rows], dy[rows], lines.valid[rows]
-    ci_x, ci_y = np.take_along_axis(px, order, 1), np.take_along_axis(py, order, 1)
-    di_x, di_y = np.take_along_axis(dx, order, 1), np.take_along_axis(dy, order, 1)
-    # 1D problem on each candidate line i: the chord inside the speed circle ...
+    # without them, would be optimal with them). Candidates are the (row, violated line) pairs,
+    # flat, so rows with few violated lines cost little.
+    pair_row, pair_line = np.nonzero(violated)
+    ci_x, ci_y = px[pair_row, pair_line], py[pair_row, pair_line]
+    di_x, di_y = dx[pair_row, pair_line], dy[pair_row, pair_line]
+    # 1D problem on each candidate line: the chord inside the speed circle ...
     dot = ci_x * di_x + ci_y * di_y
-    discriminant = dot * dot + (radius[rows] ** 2)[:, None] - (ci_x * ci_x + ci_y * ci_y)
-    feasible = cand_valid & (discriminant >= 0.0)
+    discriminant = dot * dot + radius[pair_row] ** 2 - (ci_x * ci_x + ci_y * ci_y)
+    feasible = discriminant >= 0.0
     root = np.sqrt(np.maximum(discriminant, 0.0))
     t_left, t_right = -dot - root, -dot + root
     # ... cut by every other line j: det(d_i, d_j) t >= det(d_j, p_i - p_j) bounds t on one side
     # (j = i is parallel with a zero numerator, so it never bounds nor fails).
-    a_x, a_y, q_x, q_y = di_x[:, :, None], di_y[:, :, None], ci_x[:, :, None], ci_y[:, :, None]
-    b_x, b_y, r_x, r_y = dx[:, None, :], dy[:, None, :], px[:, None, :], py[:, None, :]
-    denominator = a_x * b_y - a_y * b_x  # (r, i, j)
-    numerator = b_x * (q_y - r_y) - b_y * (q_x - r_x)
-    valid_j = valid[:, None, :]
+    b_x, b_y, r_x, r_y, valid_j = dx[pair_row], dy[pair_row], px[pair_row], py[pair_row], lines.valid[pair_row]
+    denominator = di_x[:, None] * b_y - di_y[:, None] * b_x  # (pairs, L)
+    numerator = b_x * (ci_y[:, None] - r_y) - b_y * (ci_x[:, None] - r_x)
     parallel = np.abs(denominator) <= EPSILON
-    feasible &= ~np.any(valid_j & parallel & (numerator < 0.0), axis=2)
+    feasible &= ~np.any(valid_j & parallel & (numerator < 0.0), axis=1)
     t = numerator / np.where(parallel, 1.0, denominator)
-    t_right = np.minimum(t_right, np.where(valid_j & (denominator > EPSILON), t, np.inf).min(axis=2))
-    t_left = np.maximum(t_left, np.where(valid_j & (denominator < -EPSILON), t, -np.inf).max(axis=2))
+    t_right = np.minimum(t_right, np.where(valid_j & (denominator > EPSILON), t, np.inf).min(axis=1))
+    t_left = np.maximum(t_left, np.where(valid_j & (denominator < -EPSILON), t, -np.inf).max(axis=1))
     feasible &= t_left <= t_right
-    ox, oy = opt_velocity[rows, 0:1], opt_velocity[rows, 1:2]
+    ox, oy = opt_velocity[pair_row, 0], opt_velocity[pair_row, 1]
     if direction_opt:
         t_best = np.where(ox * di_x + oy * di_y > 0.0, t_right, t_left)
     else:
         t_best = np.clip(di_x * (ox - ci_x) + di_y * (oy - ci_y), t_left, np.maximum(t_left, t_right))
     cx, cy = ci_x + t_best * di_x, ci_y + t_best * di_y
     score = -(cx * ox + cy * oy) if direction_opt else (cx - ox) ** 2 + (cy - oy) ** 2
-    best = np.argmin(np.where(feasible, score, np.inf), axis=1)
-    pick = np.arange(len(rows))
-    any_line = feasible.any(axis=1)
+    # Best feasible candidate per row: sort the pairs by (row, score), take each row's first.
+    order = np.lexsort((np.where(feasible, score, np.inf), pair_row))
+    first = order[np.r_[True, pair_row[order][1:] != pair_row[order][:-1]]]
+    rows, chosen = pair_row[first], feasible[first]
     result, ok = start.copy(), start_ok.copy()
-    result[rows[any_line]] = np.stack([cx[pick, best], cy[pick, best]], axis=-1)[any_line]
-    ok[rows] = any_line
+    result[rows[chosen]] = np.stack([cx[first], cy[first]], axis=-1)[chosen]
+    ok[rows] = chosen
     return result, ok
 
 
