@@ -125,3 +125,56 @@ def format_table(summary: dict, title: str) -> str:
         lines.append(f"{label:<28} {value:>8.2f}   [{low:.2f}, {high:.2f}]")
     lines.append(f"episodes: {summary['episodes']}")
     return "\n".join(lines)
+
+
+def drake_episode_record(result: dict) -> dict:
+    """One Drake episode (conav_drake.diagram.run_episode) in the fast world's record fields."""
+    metrics = result["metrics"]
+    velocity = result["logs"]["robot_state"].data()[2:].T
+    dt = result["built"].world.config.dt_s
+    acceleration = np.diff(velocity, axis=0) / dt
+    jerk = np.linalg.norm(np.diff(acceleration, axis=0), axis=1) / dt
+    return {
+        "outcome": OUTCOME_NAMES.index(metrics["outcome"]),
+        "nav_time_s": metrics["nav_time_s"],
+        "path_length_m": metrics["path_length_m"],
+        "min_human_distance_m": metrics["min_human_distance_m"],
+        "intimate_share": metrics["intimate_share"],
+        "mean_jerk_mps3": float(jerk.mean()) if len(jerk) else math.nan,
+    }
+
+
+def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[dict[str, np.ndarray], dict]:
+    """Runs Drake episodes with seeds config.seed .. config.seed + K - 1.
+
+    Returns per-episode arrays (as `run_episodes`) and diagram-only figures: the filter's
+    intervention rate per tick, the real-time factor and the per-stage tick latency p99 (ms).
+    """
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from conav_drake.diagram import run_episode
+
+    records = {key: np.full(episodes, np.nan) for key in EPISODE_KEYS}
+    records["outcome"] = np.full(episodes, RUNNING)
+    interventions = ticks = 0
+    sim_time = wall_time = 0.0
+    latencies: dict[str, list[float]] = {}
+    for k in tqdm(range(episodes), desc="drake episodes", disable=not progress, leave=False):
+        result = run_episode(dataclasses.replace(config, seed=config.seed + k))
+        for key, value in drake_episode_record(result).items():
+            records[key][k] = value
+        metrics = result["metrics"]
+        interventions += metrics["filter_interventions"]
+        ticks += metrics["steps"]
+        sim_time += metrics["simulated_time_s"]
+        wall_time += metrics["wall_time_s"]
+        for stage, value in metrics["tick_latency_ms"].items():
+            latencies.setdefault(stage, []).append(value)
+    extra = {
+        "intervention_rate": interventions / ticks if ticks else math.nan,
+        "real_time_factor": sim_time / wall_time if wall_time > 0 else math.nan,
+        "tick_latency_p99_ms": {stage: float(np.max(values)) for stage, values in latencies.items()},
+    }
+    return records, extra

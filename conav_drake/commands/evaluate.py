@@ -1,7 +1,8 @@
 """`conav evaluate`: run a robot policy for K episodes and print the paper-style metrics table.
 
-Only the fast batched world (`--engine fast`) exists so far; the Drake diagram engine will be
-added as another choice once the diagram is built.
+`--engine fast` runs the batched fast world; `--engine drake` runs the same scenario's episodes
+in the full Drake diagram (lidars, perception chain, filter, stop), with the same metrics and
+JSON, plus the diagram's own figures (filter intervention rate, real-time factor, tick latency).
 """
 
 from __future__ import annotations
@@ -9,19 +10,25 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-ENGINES = ("fast",)
+ENGINES = ("fast", "drake")
 
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("evaluate", help="evaluate a policy over many episodes (paper Tables 1-2)")
-    parser.add_argument("--engine", choices=ENGINES, default="fast", help="simulator (only the fast world for now)")
-    parser.add_argument("--policy", required=True, help="scripted policy: straight, orca or patient_follow")
+    parser.add_argument("--engine", choices=ENGINES, default="fast", help="the fast batched world or the Drake diagram")
+    parser.add_argument("--policy", required=True,
+                        help="straight, orca, patient_follow, a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
     parser.add_argument("--scenario", required=True, help="circle_crossing, hospital_corridor or a scenario .yaml file")
     parser.add_argument("--humans", type=int, default=None, help="number of moving humans (overrides the scenario)")
     parser.add_argument("--patient", choices=("paper", "coupled"), default=None, help="patient model (overrides the scenario)")
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
+    parser.add_argument("--batch", type=int, default=64, help="episodes simulated at once (fast engine)")
+    drake = parser.add_argument_group("drake engine")
+    drake.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML")
+    drake.add_argument("--no-filter", action="store_true", help="without the OSQP safety filter")
+    drake.add_argument("--no-stop", action="store_true", help="without the safety stop")
+    drake.add_argument("--perception", choices=("ekf", "ground_truth"), default=None)
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
     parser.set_defaults(func=run)
 
@@ -29,27 +36,54 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from conav_drake.config import ConfigError, check_range
-    from conav_drake.evaluate import format_table, run_episodes, summarize, to_json
-    from conav_drake.world.config import scenario_config
-    from conav_drake.world.policies import make_policy
-    from conav_drake.world.world import CoNavWorld
+    import torch
 
+    from conav_drake.config import ConfigError, check_range
+    from conav_drake.evaluate import format_table, run_drake_episodes, run_episodes, summarize, to_json
+
+    torch.set_num_threads(1)
     check_range("episodes", args.episodes, 1, 10**7)
     check_range("batch", args.batch, 1, 4096)
     if args.humans is not None and args.humans < 0:
         raise ConfigError(f"humans: must be >= 0, got {args.humans}")
-    config = scenario_config(args.scenario, humans=args.humans)
-    if args.patient is not None:
-        config = dataclasses.replace(config, patient=dataclasses.replace(config.patient, model=args.patient))
-    world = CoNavWorld(config, min(args.batch, args.episodes), seed=args.seed)
-    policy = make_policy(args.policy, world)
-    summary = summarize(run_episodes(world, policy, args.episodes, progress=True))
-    summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=config.humans,
-                   humans_min=config.humans_min, patient=config.patient.model, seed=args.seed, batch=world.num_envs)
-    title = (f"{args.policy} on {args.scenario} ({config.humans} humans, {config.patient.model} patient, "
+    if args.engine == "drake":
+        from conav_drake.diagram import episode_world, load_diagram_config
+
+        config = load_diagram_config(
+            args.config, policy=args.policy, scenario=args.scenario, humans=args.humans, seed=args.seed,
+            patient_model=args.patient, perception=args.perception,
+            filter=False if args.no_filter else None, stop=False if args.no_stop else None,
+        )
+        records, extra = run_drake_episodes(config, args.episodes, progress=True)
+        scenario = episode_world(config).config
+        summary = summarize(records)
+        summary.update(extra, filter=config.filter, stop=config.stop, perception=config.perception)
+        batch = 1
+    else:
+        from conav_drake.policy.runner import load_any_policy
+        from conav_drake.world.config import scenario_config
+        from conav_drake.world.world import CoNavWorld
+
+        if args.config or args.no_filter or args.no_stop or args.perception:
+            raise ConfigError("--config, --no-filter, --no-stop and --perception apply to --engine drake only "
+                              "(the fast world's filter arms are in `conav ablate`)")
+        scenario = scenario_config(args.scenario, humans=args.humans)
+        if args.patient is not None:
+            scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient))
+        if args.policy == "v2" and not scenario.observation.lidar:
+            scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+        world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
+        policy = load_any_policy(args.policy, world)
+        summary = summarize(run_episodes(world, policy, args.episodes, progress=True))
+        batch = world.num_envs
+    summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=scenario.humans,
+                   humans_min=scenario.humans_min, patient=scenario.patient.model, seed=args.seed, batch=batch)
+    title = (f"{args.policy} on {args.scenario} ({scenario.humans} humans, {scenario.patient.model} patient, "
              f"seed {args.seed}, engine {args.engine})")
     print(format_table(summary, title))
+    if args.engine == "drake":
+        print(f"filter interventions per tick: {summary['intervention_rate']:.3f}; "
+              f"real-time factor {summary['real_time_factor']:.1f}x")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(to_json(summary))
