@@ -12,6 +12,9 @@ Restarting only the jammed episodes keeps DS-RNN's distribution (RSA conditioned
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
 from conav_drake.config import ConfigError
@@ -365,3 +368,87 @@ def place_humans(
             todo = todo[~found]
         jammed[todo] = True
     return start, goal, jammed
+
+
+@dataclass
+class InitialStates:
+    """Drawn starting configurations of m episodes (see `sample_initial_states`)."""
+
+    polygons: Polygons
+    robot_start: np.ndarray  # (m, 2)
+    robot_goal: np.ndarray  # (m, 2)
+    human_start: np.ndarray  # (m, N, 2), absent humans parked
+    human_goal: np.ndarray  # (m, N, 2)
+    human_radius: np.ndarray  # (m, N)
+    human_speed: np.ndarray  # (m, N)
+    human_present: np.ndarray  # (m, N) bool
+
+    def __len__(self) -> int:
+        return len(self.robot_start)
+
+    def select(self, rows) -> "InitialStates":
+        return InitialStates(
+            self.polygons.select(rows), *(getattr(self, f.name)[rows] for f in dataclasses.fields(self)[1:])
+        )
+
+    @staticmethod
+    def concatenate(parts: list["InitialStates"]) -> "InitialStates":
+        polygons = Polygons(
+            np.concatenate([p.polygons.vertices for p in parts]), np.concatenate([p.polygons.vertex_count for p in parts])
+        )
+        return InitialStates(
+            polygons, *(np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(InitialStates)[1:])
+        )
+
+
+def sample_initial_states(rng: np.random.Generator, layout: Layout, m: int) -> InitialStates:
+    """m independent starting configurations; jammed episodes are redrawn a bounded number of times."""
+    config = layout.config
+    n = config.humans
+    parts, todo = [], m
+    for _attempt in range(config.placement_restarts + 1):
+        polygons = layout.obstacles(rng, todo) if layout.has_obstacles else Polygons.empty(todo)
+        start, goal = layout.robot_start_goal(rng, todo)
+        if config.crowd.randomize_attributes:
+            radius = rng.uniform(*config.crowd.radius_range_m, (todo, n))
+            speed = rng.uniform(*config.crowd.speed_range_mps, (todo, n))
+        else:
+            radius = np.full((todo, n), config.crowd.radius_m)
+            speed = np.full((todo, n), config.crowd.preferred_speed_mps)
+        low = n if config.humans_min is None else config.humans_min
+        count = rng.integers(low, n + 1, todo)
+        present = np.arange(n)[None, :] < count[:, None]
+        h_start, h_goal, jammed = place_humans(rng, layout, polygons, start, goal, radius, speed, present)
+        drawn = InitialStates(polygons, start, goal, h_start, h_goal, radius, speed, present)
+        parts.append(drawn.select(np.flatnonzero(~jammed)))
+        todo = int(jammed.sum())
+        if todo == 0:
+            return InitialStates.concatenate(parts)
+    raise ConfigError(
+        f"humans: could not place {n} humans in scenario {config.kind!r} within "
+        f"{config.placement_restarts} restarts of {config.placement_rounds} rounds x "
+        f"{config.placement_candidates} candidates: the density is too high (lower humans, or enlarge the layout)"
+    )
+
+
+class InitialStatePool:
+    """Starting configurations drawn ahead in batches, handed out as episodes reset.
+
+    Placement is sequential over humans, so its cost is mostly per call; drawing `batch` episodes
+    per call and handing them out one reset at a time makes a reset of a few episodes cheap. The
+    episodes are independent draws, so this changes which draw an episode gets, not their law.
+    """
+
+    def __init__(self, layout: Layout, batch: int = 64):
+        self.layout, self.batch = layout, batch
+        self.stock: InitialStates | None = None
+
+    def clear(self) -> None:
+        self.stock = None
+
+    def take(self, rng: np.random.Generator, m: int) -> InitialStates:
+        while self.stock is None or len(self.stock) < m:
+            fresh = sample_initial_states(rng, self.layout, max(self.batch, m))
+            self.stock = fresh if self.stock is None else InitialStates.concatenate([self.stock, fresh])
+        taken, self.stock = self.stock.select(np.arange(m)), self.stock.select(np.arange(m, len(self.stock)))
+        return taken

@@ -30,7 +30,7 @@ from conav_drake.world.observation import observation_spaces
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
 from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
-from conav_drake.world.scenarios import PARKED_POSITION_M, clear_of_obstacles, make_layout, place_humans, valid_candidates
+from conav_drake.world.scenarios import PARKED_POSITION_M, InitialStatePool, clear_of_obstacles, make_layout, valid_candidates
 from conav_drake.world.social_force import social_force_velocities
 
 # DS-RNN's ORCA adds this to every radius on top of the safety space (crowd_nav/policy/orca.py).
@@ -83,6 +83,7 @@ class CoNavWorld:
         self.config = config
         self.num_envs = num_envs
         self.layout = make_layout(config)
+        self.initial_states = InitialStatePool(self.layout)
         self.single_observation_space, self.single_action_space = observation_spaces(config)
         self.rng = np.random.default_rng(seed)
         b, n = num_envs, config.humans
@@ -119,48 +120,24 @@ class CoNavWorld:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
             self._next_episode_id = 0
+            self.initial_states.clear()
         self._reset_rows(np.arange(self.num_envs))
         self._needs_reset = False
         return self.observe(np.arange(self.num_envs), reset=True)
 
     def _reset_rows(self, rows: np.ndarray) -> None:
-        config, rng = self.config, self.rng
-        n_rows, n = len(rows), config.humans
-        todo = rows
-        for _attempt in range(config.placement_restarts + 1):
-            m = len(todo)
-            polygons = self.layout.obstacles(rng, m) if self.layout.has_obstacles else Polygons.empty(m)
-            start, goal = self.layout.robot_start_goal(rng, m)
-            if config.crowd.randomize_attributes:
-                radius = rng.uniform(*config.crowd.radius_range_m, (m, n))
-                speed = rng.uniform(*config.crowd.speed_range_mps, (m, n))
-            else:
-                radius = np.full((m, n), config.crowd.radius_m)
-                speed = np.full((m, n), config.crowd.preferred_speed_mps)
-            low = n if config.humans_min is None else config.humans_min
-            count = rng.integers(low, n + 1, m)
-            present = np.arange(n)[None, :] < count[:, None]
-            h_start, h_goal, jammed = place_humans(rng, self.layout, polygons, start, goal, radius, speed, present)
-            done = ~jammed
-            rows_done = todo[done]
-            if self.layout.has_obstacles:
-                self.polygons.assign(rows_done, polygons.select(np.flatnonzero(done)))
-            self.robot_position[rows_done] = start[done]
-            self.robot_goal[rows_done] = goal[done]
-            self.human_position[rows_done] = h_start[done]
-            self.human_goal[rows_done] = h_goal[done]
-            self.human_radius[rows_done] = radius[done]
-            self.human_speed[rows_done] = speed[done]
-            self.human_present[rows_done] = present[done]
-            todo = todo[jammed]
-            if len(todo) == 0:
-                break
-        else:
-            raise ConfigError(
-                f"humans: could not place {n} humans in scenario {config.kind!r} within "
-                f"{config.placement_restarts} restarts of {config.placement_rounds} rounds x "
-                f"{config.placement_candidates} candidates: the density is too high (lower humans, or enlarge the layout)"
-            )
+        config = self.config
+        n_rows = len(rows)
+        initial = self.initial_states.take(self.rng, n_rows)
+        if self.layout.has_obstacles:
+            self.polygons.assign(rows, initial.polygons)
+        self.robot_position[rows] = initial.robot_start
+        self.robot_goal[rows] = initial.robot_goal
+        self.human_position[rows] = initial.human_start
+        self.human_goal[rows] = initial.human_goal
+        self.human_radius[rows] = initial.human_radius
+        self.human_speed[rows] = initial.human_speed
+        self.human_present[rows] = initial.human_present
         if self.layout.has_obstacles:
             self.edges.assign(rows, edges_of(self.polygons.select(rows)))
         to_goal = self.robot_goal[rows] - self.robot_position[rows]
