@@ -13,6 +13,11 @@ update + solve + polish time. Each tick is also solved by the exact 2D enumerati
 largest |u - u_exact| (max_error_vs_exact) and the largest hard-row violation of the returned u
 (max_violation). Exact solves are outside the timed region.
 
+filter_batch64: the batched filter as the fast world uses it: 64 closed-loop streams (one per
+episode slot, each warm-starting its own OSQP pair) replayed 64 ticks at a time through
+SafetyFilter.filter_batch; per_tick_us is the call's wall time / 64 (median, p99 over calls),
+with the same exact-reference checks.
+
 mpc: wall-clock time of the nlpsol call per tick (median_ms, p95_ms) and the success rate.
 """
 
@@ -34,6 +39,7 @@ from conav_drake.control.exact_qp import solve_2d_qp  # noqa: E402
 from conav_drake.control.mpc import MpcController  # noqa: E402
 from conav_drake.control.safety_filter import SafetyFilter  # noqa: E402
 from conav_drake.control.sample_problems import closed_loop_problems  # noqa: E402
+from conav_drake.control.state import CoNavBatch  # noqa: E402
 
 
 def _percentiles(seconds: list[float], scale: float, keys=("median", 50), tail=("p99", 99)) -> dict:
@@ -83,6 +89,41 @@ def bench_filter(solves: int, seed: int) -> dict:
     }
 
 
+def bench_filter_batch(solves: int, seed: int, size: int = 64) -> dict:
+    recorder = SafetyFilter()
+    streams = []
+    for stream in range(size):
+        ticks = []
+        problems = closed_loop_problems(np.random.default_rng(seed + 1 + stream), max(solves // size, 1) + 1,
+                                        lambda state, u_policy, goal: recorder.filter(state, u_policy).u)
+        for state, u_policy, _goal in problems:
+            ticks.append((state, u_policy))
+        streams.append(ticks[:-1])
+    safety_filter = SafetyFilter(batch_size=size)
+    per_tick, errors, violations, outcomes = [], [], [], collections.Counter()
+    for k in tqdm(range(len(streams[0])), desc="filter batch", file=sys.stderr):
+        batch = CoNavBatch.stack([stream[k][0] for stream in streams])
+        u_policies = np.array([stream[k][1] for stream in streams])
+        start = time.perf_counter()
+        results = safety_filter.filter_batch(batch, u_policies)
+        per_tick.append((time.perf_counter() - start) / size)
+        rows = safety_filter.batch_constraints(batch, u_policies)
+        for i, result in enumerate(results):
+            outcomes[result.outcome] += 1
+            exact = solve_2d_qp(u_policies[i], rows.a[i], rows.b[i])
+            if exact.feasible:
+                errors.append(float(np.linalg.norm(result.u - exact.u)))
+                violations.append(result.max_violation)
+    return {
+        "per_tick_us": _percentiles(per_tick, 1e6, ("median_us", 50), ("p99_us", 99)),
+        "max_violation": float(max(violations)),
+        "max_error_vs_exact": float(max(errors)),
+        "ticks": size * len(streams[0]),
+        "hard_feasible_ticks": len(errors),
+        "outcomes": dict(outcomes),
+    }
+
+
 def bench_mpc(solves: int, seed: int) -> dict:
     mpc = MpcController()
     times, statuses = [], collections.Counter()
@@ -115,7 +156,12 @@ def main() -> None:
     parser.add_argument("--mpc-solves", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    report = {"filter": bench_filter(args.filter_solves, args.seed), "mpc": bench_mpc(args.mpc_solves, args.seed)}
+    report = {
+        "filter": bench_filter(args.filter_solves, args.seed),
+        "filter_batch64": bench_filter_batch(args.filter_solves, args.seed),
+        "mpc": bench_mpc(args.mpc_solves, args.seed),
+        "load_average_1min": os.getloadavg()[0],  # the machine is shared: read timings with it
+    }
     print(json.dumps(report, indent=2))
 
 
