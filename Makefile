@@ -12,6 +12,7 @@ $(STAMP): pyproject.toml
 	# The CPU torch wheel first, so nothing below can resolve torch to a CUDA build.
 	$(VENV)/bin/python -m pip install --quiet torch==2.13.0
 	$(VENV)/bin/python -m pip install --quiet -e ".[test]"
+	$(VENV)/bin/python -m pip install --quiet --no-deps pyrvo==0.4.3
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "conav_drake.commands.simulate",
     "conav_drake.commands.walk",
     "conav_drake.commands.diagram",
+    "conav_drake.commands.reproduce",
     "conav_drake.commands.evaluate",
     "conav_drake.commands.perception_train",
     "conav_drake.commands.perception_eval",

@@ -28,6 +28,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    parser.add_argument("--init", type=Path, help="start from this policy checkpoint's weights (a curriculum stage)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--learning-rate", type=float, default=3e-4)
@@ -78,12 +79,17 @@ def run(args: argparse.Namespace) -> int:
     meta = {
         "command": "conav train " + " ".join(
             f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
-            if k not in ("func", "command", "resume", "no_progress") and v is not None
+            if k not in ("func", "command", "resume", "no_progress") and v is not None and v is not False
         ),
         "model": args.model,
         "scenario": to_dict(scenario),
         "machine": f"{host.machine()} {host.processor() or ''}".strip() + f", torch threads {args.threads}",
     }
+    if args.init is not None:
+        from conav_drake.policy.checkpoint import load_weights_into
+
+        init_meta = load_weights_into(network, args.init)
+        meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
     trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
     if args.resume and trainer.resume():
         print(f"resumed from {trainer.resume_path} at update {trainer.update}/{trainer.num_updates}")

@@ -1,0 +1,50 @@
+"""`conav reproduce --table {1,2}`: the paper's Tables 1-2, measured beside the printed numbers."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "reproduce",
+        help="measure the paper's Table 1 or 2 on the fast world, beside the paper's numbers",
+        description="Evaluates the shipped policies (models/policies/) in each cell of the paper's "
+        "table with the coupled and the literal (Eq. 7) patient models; prints and writes markdown "
+        "and JSON with 95%% intervals. Models without a shipped checkpoint are reported and skipped.",
+    )
+    parser.add_argument("--table", type=int, choices=(1, 2), required=True)
+    parser.add_argument("--episodes", type=int, default=500, help="episodes per cell")
+    parser.add_argument("--seed", type=int, default=1000, help="evaluation seed (training uses others)")
+    parser.add_argument("--models", nargs="+", choices=("dsrnn", "v1", "v2"), help="only these models")
+    parser.add_argument("--markdown", type=Path, help="write the markdown table here")
+    parser.add_argument("--json", type=Path, help="write {'rows': [...]} here")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from conav_drake.config import ConfigError
+    from conav_drake.reproduce import markdown_table, reproduce
+
+    torch.set_num_threads(1)
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
+    rows, skipped = reproduce(args.table, args.episodes, args.seed, tuple(args.models) if args.models else None)
+    table = markdown_table(rows)
+    print(f"Table {args.table} (FOV 70 deg): ours ({args.episodes} episodes per cell) and the paper's (50)")
+    print(table)
+    for note in skipped:
+        print(f"skipped {note}")
+    if args.markdown:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(table + "\n")
+    if args.json:
+        from conav_drake.evaluate import to_json
+
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(to_json({"rows": rows, "skipped": skipped}))
+    measured = [row for row in rows if not row["model"].startswith("paper_")]
+    return 0 if measured else 1  # nothing measured: every model's checkpoint is missing

@@ -1,0 +1,128 @@
+"""The paper's Tables 1 and 2, measured on the fast world beside the printed numbers.
+
+Table 1 (FOV 70 deg, circle crossing): the DS-RNN baseline and V1 at 5 / 10 / 17 humans.
+Table 2 (FOV 70 deg, hospital corridor with static obstacles): V2 at 5 and 10 humans; the paper's
+baseline there is SOADRL (2-7 humans), which we quote but do not re-implement.
+
+Each measured cell is `episodes` episodes (500 by default, the paper used 50) with the coupled
+patient model and again with the paper's literal Eq. 7 model. Rates are fractions with Wilson 95%
+intervals (conav_drake.evaluate). The paper counts success as 100 - collisions - timeouts,
+ignoring contact loss (its V1 row at 5 humans sums to 118 %); we count contact loss as a failure,
+so our success excludes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from conav_drake.config import ConfigError
+
+RATE_FIELDS = ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
+
+# The paper's numbers (percent; None = "NA" or not reported), Kodur & Kyrarini 2023, Tables 1-2.
+PAPER_ROWS = [
+    # table, model, humans, success, collision_dynamic, collision_static, contact_loss, timeout, nav_time_s
+    (1, "paper_dsrnn", 5, 70, 30, None, None, 0, 12.58),
+    (1, "paper_v1", 5, 82, 18, None, 18, 0, 10.13),
+    (1, "paper_dsrnn", 10, 54, 46, None, None, 0, 13.06),
+    (1, "paper_v1", 10, 68, 32, None, 12, 0, 11.93),
+    (1, "paper_dsrnn", 17, 40, 60, None, None, 0, 15.05),
+    (1, "paper_v1", 17, 46, 54, None, 10, 0, 12.07),
+    (2, "paper_soadrl", "2-7", 60, 36, 4, None, 0, None),
+    (2, "paper_v2", 5, 90, 8, 2, 10, 0, 11.44),
+    (2, "paper_soadrl", "2-7", 60, 36, 2, None, 0, None),
+    (2, "paper_v2", 10, 62, 24, 14, 12, 0, 19.0),
+]
+
+CELLS = {
+    1: [("dsrnn", "circle_crossing", h) for h in (5, 10, 17)] + [("v1", "circle_crossing", h) for h in (5, 10, 17)],
+    2: [("v2", "hospital_corridor", h) for h in (5, 10)],
+}
+PATIENT_MODELS = ("coupled", "paper")
+
+
+def paper_rows(table: int) -> list[dict]:
+    rows = []
+    for t, model, humans, success, dynamic, static, contact, timeout, nav in PAPER_ROWS:
+        if t != table:
+            continue
+        rate = lambda v: None if v is None else v / 100.0  # noqa: E731
+        rows.append({
+            "table": t, "model": model, "humans": humans, "patient_model": "paper_eq7", "episodes": 50,
+            "success": rate(success), "collision_dynamic": rate(dynamic), "collision_static": rate(static),
+            "contact_loss": rate(contact), "timeout": rate(timeout), "nav_time_s": nav,
+        })
+    return rows
+
+
+def measure_cell(model: str, scenario_name: str, humans: int, patient_model: str, episodes: int, seed: int) -> dict:
+    """One measured cell on the fast world; raises ConfigError if the model's checkpoint is missing."""
+    from conav_drake.evaluate import run_episodes, summarize
+    from conav_drake.policy.runner import load_any_policy
+    from conav_drake.world.config import scenario_config
+    from conav_drake.world.world import CoNavWorld
+
+    scenario = scenario_config(scenario_name, humans=humans)
+    scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=patient_model))
+    if model == "v2":
+        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+    world = CoNavWorld(scenario, min(64, episodes), seed=seed)
+    policy = load_any_policy(model, world)
+    summary = summarize(run_episodes(world, policy, episodes))
+    metrics = summary["metrics"]
+    row = {"model": model, "humans": humans, "patient_model": patient_model, "episodes": episodes}
+    row.update({key: metrics[key] for key in RATE_FIELDS})
+    row["nav_time_s"] = metrics["nav_time_s"]
+    row["ci95"] = {key: summary["ci95"][key] for key in RATE_FIELDS + ("nav_time_s",)}
+    return row
+
+
+def reproduce(table: int, episodes: int = 500, seed: int = 0, models: tuple[str, ...] | None = None, progress: bool = True):
+    """Measured rows for the table's cells, then the paper's rows. Returns (rows, skipped notes)."""
+    from tqdm import tqdm
+
+    if table not in CELLS:
+        raise ConfigError(f"table: must be one of {sorted(CELLS)}, got {table!r}")
+    cells = [c for c in CELLS[table] if models is None or c[0] in models]
+    rows, skipped = [], []
+    missing = set()
+    work = [(c, p) for c in cells for p in PATIENT_MODELS]
+    for (model, scenario, humans), patient in tqdm(work, desc=f"table {table}", disable=not progress):
+        if model in missing:
+            continue
+        try:
+            row = measure_cell(model, scenario, humans, patient, episodes, seed)
+        except ConfigError as error:
+            if "no shipped" not in str(error):
+                raise
+            missing.add(model)
+            skipped.append(f"{model}: {error}")
+            continue
+        rows.append({"table": table, **row})
+    return rows + paper_rows(table), skipped
+
+
+def _pct(value) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "NA"
+    return f"{100 * value:.1f}"
+
+
+def markdown_table(rows: list[dict]) -> str:
+    header = "| model | humans | patient | episodes | success % | dyn. collision % | static collision % | contact loss % | timeout % | nav time s |"
+    lines = [header, "|" + "---|" * 10]
+    for r in rows:
+        nav = r["nav_time_s"]
+        nav_text = "NA" if nav is None or (isinstance(nav, float) and math.isnan(nav)) else f"{nav:.2f}"
+        if "ci95" in r:
+            low, high = r["ci95"]["success"]
+            success = f"{_pct(r['success'])} [{_pct(low)}, {_pct(high)}]"
+        else:
+            success = _pct(r["success"])
+        lines.append(
+            f"| {r['model']} | {r['humans']} | {r['patient_model']} | {r['episodes']} | {success} | "
+            f"{_pct(r['collision_dynamic'])} | {_pct(r['collision_static'])} | {_pct(r['contact_loss'])} | "
+            f"{_pct(r['timeout'])} | {nav_text} |"
+        )
+    return "\n".join(lines)
