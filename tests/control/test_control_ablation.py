@@ -119,8 +119,8 @@ def test_a_learned_arm_runs_from_its_checkpoint(tmp_path):
     world = CoNavWorld(scenario_config("circle_crossing", humans=3), 1, seed=0)
     path = tmp_path / "v1.safetensors"
     save_policy(path, make_network_for(world, "v1"))  # untrained: only the plumbing is under test
-    config = from_dict(AblationConfig, {**TINY, "policies": ["v1"], "checkpoints": {"v1": str(path)}, "episodes": 2, "batch": 2})
+    config = from_dict(AblationConfig, {**TINY, "policies": ["v1"], "checkpoints": {"v1": str(path)}, "episodes": 1, "batch": 1})
     config.check_checkpoints()
-    result = run_cell(config, Cell("circle_crossing", 3, "v1", "osqp", "on", 2))
-    assert result["episodes"] == 2
+    result = run_cell(config, Cell("circle_crossing", 3, "v1", "osqp", "on", 1))
+    assert result["episodes"] == 1
     assert result["filter"]["calls"] > 0

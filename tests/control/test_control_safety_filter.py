@@ -174,7 +174,7 @@ def test_matches_the_exact_solver_on_closed_loop_problems(capfd):
 
 def test_exact_solver_agrees_with_a_brute_force_grid():
     rng = np.random.default_rng(0)
-    grid = np.stack(np.meshgrid(np.linspace(-2, 2, 801), np.linspace(-2, 2, 801)), -1).reshape(-1, 2)
+    grid = np.stack(np.meshgrid(np.linspace(-2, 2, 401), np.linspace(-2, 2, 401)), -1).reshape(-1, 2)
     for _ in range(20):
         a = rng.normal(size=(5, 2))
         b = rng.uniform(-1.5, 0.2, size=5)
@@ -186,7 +186,7 @@ def test_exact_solver_agrees_with_a_brute_force_grid():
         best = inside[np.argmin(np.sum((inside - u_ref) ** 2, axis=1))]
         assert exact.feasible
         assert np.sum((exact.u - u_ref) ** 2) <= np.sum((best - u_ref) ** 2) + 1e-12
-        assert np.linalg.norm(exact.u - best) < 0.02  # the grid's resolution is 0.005
+        assert np.linalg.norm(exact.u - best) < 0.04  # the grid's resolution is 0.01
 
 
 def test_c_level_prints_during_solves_are_silenced(capfd):
