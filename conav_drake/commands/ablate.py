@@ -18,7 +18,11 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
         "ablate",
         help="safety-filter / safety-stop ablation grid on the fast world (tables + plots)",
-        description=__doc__.splitlines()[2],
+        description=(
+            "Runs the grid {policy} x {filter} x {stop} x {humans} x {scenario} of a YAML config on the "
+            "fast world (local process pool, or Ray with --ray) and writes ablation.json, ablation.md "
+            "and plots into the config's output_dir."
+        ),
     )
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                         help="AblationConfig YAML (default: configs/ablation/default.yaml)")
