@@ -46,6 +46,9 @@ class EvalConfig:
     timing_scans: int = 200
     warmup_s: float = 1.0  # scans after a track starts that RMSE/NEES skip (the filter converging)
     odometry_noise_std: tuple[float, float, float] = (0.005, 0.005, 0.005)
+    occlusion_episodes: int = 10
+    occlusion_start_s: float = 5.0
+    occlusion_duration_s: float = 2.0
 
     def __post_init__(self):
         check_range("episodes", self.episodes, 1, None)
@@ -53,6 +56,9 @@ class EvalConfig:
         check_range("detection_stride", self.detection_stride, 1, None)
         check_range("timing_scans", self.timing_scans, 1, None)
         check_range("warmup_s", self.warmup_s, 0.0, None)
+        check_range("occlusion_episodes", self.occlusion_episodes, 1, None)
+        check_range("occlusion_start_s", self.occlusion_start_s, 1.0, None)
+        check_range("occlusion_duration_s", self.occlusion_duration_s, 0.1, None)
 
 
 def ground_truth_legs(episodes: Episodes) -> list[np.ndarray]:
@@ -187,9 +193,53 @@ def track_metrics(episodes: Episodes, log: TrackLog, warmup_s: float) -> dict:
     }
 
 
+def fault_metrics(config: EvalConfig, unet_detector, classical_detector) -> dict:
+    """Faulty scans (empty, NaN, inf, all dropout) and a 2 s full occlusion of the patient.
+
+    The occlusion runs on `occlusion_episodes` episodes of their own seed, hiding the patient's legs
+    from t = occlusion_start_s for occlusion_duration_s. Reported: detections invented on faulty
+    scans, whether tracks survived, how many scans fused something while the patient was hidden
+    (an invented patient), the growth of the position covariance over the occlusion, the position
+    error when it ends, and the share of episodes that fuse the patient again within 1 s after.
+    """
+    lidar = config.scene.lidar
+    beams = lidar.angles.size
+    faulty = {
+        "empty": np.zeros((1, 0)),
+        "nan": np.full((1, beams), np.nan),
+        "inf": np.full((1, beams), np.inf),
+        "all_dropout": np.full((1, beams), lidar.range_max_m),
+    }
+    invented = {f"{name}_scan_detections": int(sum(d.positions.shape[0] for det in (unet_detector, classical_detector)
+                                                  for d in det.detect(scan)))
+                for name, scan in faulty.items()}
+    dt = config.scene.dt_s
+    start = round(config.occlusion_start_s / dt)
+    stop = start + round(config.occlusion_duration_s / dt)
+    steps = stop + round(3.0 / dt)
+    hidden = np.zeros((config.occlusion_episodes, steps), dtype=bool)
+    hidden[:, start:stop] = True
+    episodes = simulate_episodes(config.scene, config.occlusion_episodes, steps, seed=TEST_SEED + 1, patient_hidden=hidden)
+    detections = detect_all(unet_detector, episodes.ranges.reshape(-1, episodes.ranges.shape[-1]))
+    log = run_tracker(episodes, detections, config.tracker, config.odometry_noise_std, seed=TEST_SEED + 1)
+    trace = np.trace(log.covariance[:, :, :2, :2], axis1=-2, axis2=-1)
+    error = np.linalg.norm(log.position[:, stop - 1] - episodes.patient_position_in_robot[:, stop - 1], axis=-1)
+    after = log.identity[:, stop:stop + round(1.0 / dt)]
+    return {
+        **invented,
+        "occlusion_s": config.occlusion_duration_s,
+        "occlusion_episodes": config.occlusion_episodes,
+        "tracks_kept_through_occlusion": round(float(np.mean(log.tracked[:, start:stop].all(axis=1))), 3),
+        "scans_fused_while_hidden": int(np.sum(log.identity[:, start:stop] != -2)),
+        "position_covariance_growth": round(float(np.nanmedian(trace[:, stop - 1] / trace[:, start - 1])), 2),
+        "position_error_at_end_m": round(float(np.nanmedian(error)), 3),
+        "reacquired_within_1s": round(float(np.mean(np.any(after == 0, axis=1))), 3),
+    }
+
+
 def evaluate(config: EvalConfig, unet_detector, classical_detector, progress=None):
     """All figures as a dict (the JSON of `conav perception-eval`), plus data for the plot."""
-    def tick(message):
+    def tick(message):  # one progress step per stage
         if progress is not None:
             progress.set_description(message)
             progress.update(1)
@@ -220,6 +270,8 @@ def evaluate(config: EvalConfig, unet_detector, classical_detector, progress=Non
     closest_log = run_tracker(episodes, unet_detections, closest, config.odometry_noise_std, seed=TEST_SEED)
     results["ekf"]["identity_switches_closest_rule"] = identity_switches(closest_log.identity)
     results["ekf"]["velocity_rmse_mps_closest_rule"] = track_metrics(episodes, closest_log, config.warmup_s)["velocity_rmse_mps"]
+    tick("faults")
+    results["faults"] = fault_metrics(config, unet_detector, classical_detector)
     results["test_set"] = {
         "seed": TEST_SEED,
         "episodes": config.episodes,
@@ -320,6 +372,15 @@ def results_table(results: dict) -> str:
         ("NIS mean (2-D)", ekf["nis_mean"], f"in {ekf['nis_bounds']}"),
         ("identity switches (tracker)", ekf["identity_switches"], ""),
         ("identity switches (closest-to-rear rule)", ekf["identity_switches_closest_rule"], ""),
+    ]
+    faults = results["faults"]
+    rows += [
+        ("detections on empty/NaN/inf/all-dropout scans",
+         sum(faults[f"{k}_scan_detections"] for k in ("empty", "nan", "inf", "all_dropout")), "0"),
+        (f"tracks kept through a {faults['occlusion_s']} s occlusion", faults["tracks_kept_through_occlusion"], "1.0"),
+        ("scans fusing an invented patient while hidden", faults["scans_fused_while_hidden"], "0"),
+        ("position covariance growth over the occlusion (x)", faults["position_covariance_growth"], "> 1"),
+        ("re-acquired within 1 s after it", faults["reacquired_within_1s"], ""),
     ]
     lines = ["| metric | measured | target |", "|---|---|---|"]
     lines += [f"| {name} | {value} | {target} |" for name, value, target in rows]

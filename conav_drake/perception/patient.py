@@ -4,9 +4,10 @@ Per scan: the leg detections (in the rear lidar frame {L}) are moved into the ro
 Eq. 2 (^R p = ^R_L T ^L p with the rear mount pose), paired into people, and one candidate feeds
 the EKF:
 
-- acquiring (no track): the leg pair closest to the robot's rear, inside the region where a
-  patient holding the handle can stand (the paper: "only the one closer to the robot's rear is
-  considered the patient"); a single leg is never enough to start a track;
+- acquiring (no track): legs are paired into people (tightest pairs first), and the pair closest
+  to the robot's rear inside the region where a patient holding the handle can stand becomes the
+  patient (the paper: "only the one closer to the robot's rear is considered the patient"); a
+  single leg is never enough to start a track;
 - tracking: the candidate most consistent with the EKF's prediction (smallest NIS inside the gate),
   pairs before single legs. Re-selecting "closest to the rear" every scan instead
   (`association="closest"`) swaps identity whenever a passer-by's legs come nearer than the
@@ -18,6 +19,7 @@ patient detected"; before any pair is seen the tracker reports "no patient" rath
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -30,6 +32,8 @@ from conav_drake.perception.frames import transform_points
 from conav_drake.perception.lidar import REAR_MOUNT
 
 REAR_EDGE_IN_ROBOT = (-platform.BASE_LENGTH_M / 2, 0.0)
+# Acquisition pairs at most this many legs (those nearest the rear): the exact pairing is exponential.
+ACQUIRE_LEGS = 10
 
 
 @dataclass(frozen=True)
@@ -45,6 +49,11 @@ class PatientTrackerConfig:
     acquire_x_max_m: float = -platform.BASE_LENGTH_M / 2
     acquire_half_width_m: float = 0.8
     association: Literal["track", "closest"] = "track"
+    # A lone leg can be half a step from the pelvis; fusing it (with the EKF's single_leg_std_m)
+    # bridges scans where one leg hides the other, but lets passers-by's and clutter legs in while
+    # the patient is occluded. Off by default: on the validation split it changed no RMSE and
+    # added fused non-patient legs during 2 s occlusions (bench/perception.py measures both).
+    use_single_legs: bool = False
 
     def __post_init__(self):
         check_range("min_leg_score", self.min_leg_score, 0.0, 1.0)
@@ -97,21 +106,55 @@ class PatientTracker:
                                np.full(n, self.config.ekf.single_leg_std_m)])
         return positions, stds, members, len(pairs)
 
-    def _acquire(self, positions, members, pair_count):
-        """Index of the pair closest to the robot's rear inside the acquisition region, or None."""
+    def _pair_people(self, legs: np.ndarray) -> list[tuple[int, int]]:
+        """Legs grouped into people: the pairing of least total separation (a lone leg costs half
+        the largest allowed separation), over the legs nearest the rear (at most ACQUIRE_LEGS)."""
+        nearest = np.argsort(np.linalg.norm(legs - np.asarray(REAR_EDGE_IN_ROBOT), axis=1))[:ACQUIRE_LEGS]
+        separation = np.linalg.norm(legs[nearest][:, None] - legs[nearest][None], axis=-1)
+        allowed = (separation >= self.config.min_leg_separation_m) & (separation <= self.config.max_leg_separation_m)
+        lone_cost = self.config.max_leg_separation_m / 2
+
+        @functools.lru_cache(maxsize=None)
+        def best(remaining: frozenset) -> tuple[float, tuple]:
+            if not remaining:
+                return 0.0, ()
+            first = min(remaining)
+            rest = remaining - {first}
+            cost, pairs = best(rest)
+            options = [(cost + lone_cost, pairs)]
+            for other in rest:
+                if allowed[first, other]:
+                    cost, pairs = best(rest - {other})
+                    options.append((cost + separation[first, other], pairs + ((first, other),)))
+            return min(options, key=lambda option: option[0])
+
+        return [(int(nearest[i]), int(nearest[j])) for i, j in best(frozenset(range(nearest.size)))[1]]
+
+    def _acquire(self, legs, positions, members, pair_count):
+        """Index of the pair closest to the robot's rear inside the acquisition region, or None.
+
+        Legs are first grouped into people (`_pair_people`): a passer-by's leg next to the
+        patient's must not form the "closest pair" with one of them.
+        """
         c = self.config
-        pair_positions = positions[:pair_count]
-        inside = ((pair_positions[:, 0] >= c.acquire_x_min_m) & (pair_positions[:, 0] <= c.acquire_x_max_m)
-                  & (np.abs(pair_positions[:, 1]) <= c.acquire_half_width_m))
-        if not inside.any():
-            return None
-        distance = np.linalg.norm(pair_positions - np.asarray(REAR_EDGE_IN_ROBOT), axis=1)
-        return int(np.argmin(np.where(inside, distance, np.inf)))
+        index = {tuple(sorted(members[k])): k for k in range(pair_count)}
+        best, best_distance = None, np.inf
+        for i, j in self._pair_people(legs):
+            k = index[tuple(sorted((i, j)))]
+            x, y = positions[k]
+            if c.acquire_x_min_m <= x <= c.acquire_x_max_m and abs(y) <= c.acquire_half_width_m:
+                distance = float(np.linalg.norm(positions[k] - np.asarray(REAR_EDGE_IN_ROBOT)))
+                if distance < best_distance:
+                    best, best_distance = k, distance
+        return best
 
     def _associate(self, positions, stds, pair_count):
         """Index of the gated candidate with the smallest NIS (pairs before singles), or None."""
         gate = self.config.ekf.gate
-        for group in (range(pair_count), range(pair_count, len(positions))):
+        groups = [range(pair_count)]
+        if self.config.use_single_legs:
+            groups.append(range(pair_count, len(positions)))
+        for group in groups:
             best, best_nis = None, gate
             for k in group:
                 _, _, nis = self.ekf.innovation(positions[k], stds[k])
@@ -133,7 +176,7 @@ class PatientTracker:
         if self.ekf.initialised and self.config.association == "track":
             chosen = self._associate(positions, stds, pair_count)
         else:
-            chosen = self._acquire(positions, members, pair_count)
+            chosen = self._acquire(legs, positions, members, pair_count)
         if chosen is not None:
             # "closest" is the paper's literal rule: whatever pair is nearest the rear is fused.
             fused = self.ekf.update(positions[chosen], stds[chosen], gated=self.config.association == "track")

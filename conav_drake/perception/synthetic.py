@@ -186,16 +186,22 @@ def _clutter(config: SceneConfig, rng, batch: int, path: np.ndarray, heading: np
     for slot in range(slots):  # loop over object slots (a handful), vectorised over episodes
         present = slot < count
         at = rng.integers(0, steps, batch)
-        side = rng.choice([-1.0, 1.0], batch) * rng.uniform(0.45, 2.2, batch)
-        along = heading[np.arange(batch), at]
-        centre = path[np.arange(batch), at] + side[:, None] * np.stack([-np.sin(along), np.cos(along)], -1)
-        yaw = rng.uniform(-np.pi, np.pi, batch)
         kind = rng.integers(0, 6, batch)  # 0 chair, 1 walker, 2 bed, 3 IV pole, 4 bin, 5 cart
         half = np.select(
             [kind[:, None] == 0, kind[:, None] == 1, kind[:, None] == 2],
             [np.full((batch, 2), 0.21), np.tile([0.27, 0.22], (batch, 1)), np.tile([1.0, 0.45], (batch, 1))],
             np.zeros((batch, 2)),
         ) * rng.uniform(0.85, 1.15, (batch, 1))
+        along = heading[np.arange(batch), at]
+        # Beds and carts stand along the corridor; chairs, walkers and round things at any angle.
+        aligned = (kind == 2) | (kind == 5)
+        yaw = np.where(aligned, along + rng.normal(0.0, 0.1, batch), rng.uniform(-np.pi, np.pi, batch))
+        # Keep the robot's and patient's swept corridor clear: the object's lateral reach plus the
+        # robot's half width, its handle jitter and a margin.
+        reach = np.select([kind <= 1, kind == 2, kind == 5], [np.linalg.norm(half, axis=1), half[:, 1], 0.3], 0.2)
+        clearance = platform.BASE_WIDTH_M / 2 + config.handle_jitter_m + 0.1
+        side = rng.choice([-1.0, 1.0], batch) * (clearance + reach + rng.uniform(0.0, 1.5, batch))
+        centre = path[np.arange(batch), at] + side[:, None] * np.stack([-np.sin(along), np.cos(along)], -1)
         corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         local = corners[None] * half[:, None, :]

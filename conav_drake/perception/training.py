@@ -36,10 +36,10 @@ class TrainConfig:
 
     unet: UNetConfig = field(default_factory=lambda: UNetConfig(base_channels=6, depth=3))
     scene: SceneConfig = field(default_factory=SceneConfig)
-    train_episodes: int = 1200
+    train_episodes: int = 800
     validation_episodes: int = 60
     episode_steps: int = 20  # short episodes: many independent scenes, clutter close to the path
-    steps: int = 6000
+    steps: int = 3000
     batch_size: int = 32
     learning_rate: float = 2e-3
     leg_cell_weight: float = 5.0
