@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     for name, detector in (("U-Net", unet), ("classical", classical)):
         if detector.grid != config.scene.grid:
             raise ConfigError(f"{name} detector was made for grid {detector.grid}, the test set uses {config.scene.grid}")
-    with tqdm(total=8, desc="simulating test set", disable=args.no_progress) as bar:
+    with tqdm(total=7, desc="simulating test set", disable=args.no_progress) as bar:
         results, plot_data = evaluate(config, unet, classical, progress=bar)
     results["weights"] = {"unet": str(args.unet), "classical": str(args.classical)}
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -27,8 +27,10 @@ from conav_drake.config import ConfigError
 
 # Rays (nearly) parallel to a segment never count as hitting it: a grazing hit is measure-zero.
 _PARALLEL_EPS = 1e-12
-# Episodes are processed in chunks so the (chunk, K, M) temporaries stay near this many elements.
-_CHUNK_ELEMENTS = 4_000_000
+# Episodes are processed in chunks so the (chunk, K, M) temporaries stay near this many elements:
+# small enough to stay in cache (64 episodes x 1081 beams x 28 primitives: 156 ms with 4M, 100 ms
+# with 60k elements per chunk on the dev machine, bench/perception.py raycast).
+_CHUNK_ELEMENTS = 100_000
 
 
 @dataclass(frozen=True)

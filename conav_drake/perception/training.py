@@ -11,6 +11,7 @@ logged step; the final weights are exported as safetensors with a JSON descripti
 from __future__ import annotations
 
 import csv
+import os
 import pickle
 import platform as host_platform
 import time
@@ -57,6 +58,16 @@ class TrainConfig:
         check_positive("leg_cell_weight", self.leg_cell_weight)
         check_range("log_every", self.log_every, 1, None)
         check_range("checkpoint_every", self.checkpoint_every, 1, None)
+
+
+def machine_description() -> str:
+    """CPU model and core count of this machine, for the metadata next to trained weights."""
+    model = host_platform.processor() or host_platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")]
+        model = names[0] if names else model
+    return f"{model}, {os.cpu_count()} logical CPUs, {host_platform.system()} {host_platform.machine()}"
 
 
 def make_frames(scene: SceneConfig, episodes: int, steps: int, seed: int, chunk: int = 50, progress=None):
@@ -199,7 +210,7 @@ def train_unet(
             "resumed_from_step": int(start_step),
             "wall_time_s": round(previous_seconds + time.time() - started, 1),
             "final_validation_loss": round(final_validation, 5),
-            "machine": f"{host_platform.node()} {host_platform.machine()} {host_platform.processor() or ''}".strip(),
+            "machine": machine_description(),
             "torch": torch.__version__,
             "threads": torch.get_num_threads(),
         },
@@ -220,7 +231,7 @@ def fit_classical(config: TrainConfig, *, path: Path, episodes: int = 300, comma
     detector = fit_classical_detector(ranges, legs, visible, config.scene.grid, config.scene.lidar)
     metadata = {"training": {"command": command, "scans": int(ranges.shape[0]), "seed": TRAIN_SEED + config.seed,
                              "wall_time_s": round(time.time() - started, 1),
-                             "machine": f"{host_platform.node()} {host_platform.machine()}"}}
+                             "machine": machine_description()}}
     path.parent.mkdir(parents=True, exist_ok=True)
     detector.save(path, metadata)
     return metadata
