@@ -62,6 +62,24 @@ def _rotation(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def propagate(state: np.ndarray, dt: float, odometry: np.ndarray):
+    """The motion model and its Jacobians: (new state, d new / d state, d new / d odometry)."""
+    rotate = _rotation(-odometry[2])
+    p, v = state[:2], state[2:]
+    moved = p + v * dt - odometry[:2]
+    new_state = np.concatenate([rotate @ moved, rotate @ v])
+    constant_velocity = np.block([[np.eye(2), dt * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
+    state_jacobian = np.kron(np.eye(2), rotate) @ constant_velocity
+    # d/dtheta R(-theta) = -R'(-theta).
+    a = -odometry[2]
+    d_rotate = -np.array([[-np.sin(a), -np.cos(a)], [np.cos(a), -np.sin(a)]])
+    odometry_jacobian = np.zeros((4, 3))
+    odometry_jacobian[:2, :2] = -rotate
+    odometry_jacobian[:2, 2] = d_rotate @ moved
+    odometry_jacobian[2:, 2] = d_rotate @ v
+    return new_state, state_jacobian, odometry_jacobian
+
+
 class GaitEkf:
     """One patient track. `predict` every scan, then `update` when a measurement is available."""
 
@@ -108,21 +126,7 @@ class GaitEkf:
             self.reset()  # lost for too long: the next measurement starts a new track
             return
         c = self.config
-        rotate = _rotation(-odometry[2])
-        p, v = self.state[:2], self.state[2:]
-        moved = p + v * dt - odometry[:2]
-        self.state = np.concatenate([rotate @ moved, rotate @ v])
-
-        constant_velocity = np.block([[np.eye(2), dt * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
-        frame = np.kron(np.eye(2), rotate)
-        jacobian = frame @ constant_velocity
-        # Jacobian of the new state in the odometry increment: d/dtheta R(-theta) = -R'(-theta).
-        a = -odometry[2]
-        d_rotate = -np.array([[-np.sin(a), -np.cos(a)], [np.cos(a), -np.sin(a)]])
-        odometry_jacobian = np.zeros((4, 3))
-        odometry_jacobian[:2, :2] = -rotate
-        odometry_jacobian[:2, 2] = d_rotate @ moved
-        odometry_jacobian[2:, 2] = d_rotate @ v
+        self.state, jacobian, odometry_jacobian = propagate(self.state, dt, odometry)
         odometry_noise = np.diag([c.odometry_translation_std_m**2] * 2 + [c.odometry_rotation_std_rad**2])
         # Continuous white-noise acceleration per axis (Bar-Shalom et al., Sec. 6.2); it is isotropic,
         # so the frame rotation leaves it unchanged.

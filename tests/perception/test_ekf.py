@@ -104,3 +104,20 @@ def test_odometry_rotation_re_expresses_a_static_patient():
     ekf.update(np.array([-1.0, 0.0]))
     ekf.predict(0.1, (0.0, 0.0, np.pi / 2))
     assert np.allclose(ekf.state[:2], [0.0, 1.0], atol=1e-9)
+
+
+def test_motion_model_jacobians_match_finite_differences():
+    from conav_drake.perception.ekf import propagate
+
+    rng = np.random.default_rng(3)
+    state, odometry, dt = rng.normal(size=4), rng.normal(scale=0.2, size=3), 0.1
+    _, state_jacobian, odometry_jacobian = propagate(state, dt, odometry)
+    eps = 1e-6
+    for i in range(4):
+        step = np.eye(4)[i] * eps
+        numeric = (propagate(state + step, dt, odometry)[0] - propagate(state - step, dt, odometry)[0]) / (2 * eps)
+        assert np.allclose(state_jacobian[:, i], numeric, atol=1e-6)
+    for i in range(3):
+        step = np.eye(3)[i] * eps
+        numeric = (propagate(state, dt, odometry + step)[0] - propagate(state, dt, odometry - step)[0]) / (2 * eps)
+        assert np.allclose(odometry_jacobian[:, i], numeric, atol=1e-6)
