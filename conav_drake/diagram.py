@@ -61,6 +61,12 @@ class CoNavDiagramConfig:
     stop: bool = True  # the Fig. 8 safety stop
     perception: str = "ekf"  # "ekf": lidar -> legs -> EKF; "ground_truth": the true patient
     detector: str = "unet"  # the leg detector of the "ekf" perception: "unet" or "classical"
+    # The gait EKF in the loop: a patient who starts and stops with the robot accelerates far more
+    # than the synthetic walkers the EKF's defaults were tuned on (0.05 m/s^2, 0.015 m); with
+    # those it gates out correct detections and coasts (measured: position RMSE 0.20 m vs 0.07 m
+    # with these values, docs/diagram.md).
+    ekf_acceleration_std_mps2: float = 0.5
+    ekf_midpoint_std_m: float = 0.03
     crowd_geometry: str = "legs"
     lidar_noise: bool = True
     lidar_period_s: float = 0.1
@@ -202,7 +208,14 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
 
         detector = add("leg_detector", LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S, detector=config.detector))
         builder.Connect(lidars["rear_lidar"].get_output_port(0), detector.get_input_port(0))
-        ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S))
+        from conav_drake.perception.ekf import GaitEkfConfig
+        from conav_drake.perception.patient import PatientTrackerConfig
+
+        ekf_config = GaitEkfConfig(
+            acceleration_std_mps2=config.ekf_acceleration_std_mps2, midpoint_std_m=config.ekf_midpoint_std_m
+        )
+        tracker = PatientTrackerConfig(ekf=ekf_config)
+        ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S, config=tracker))
         builder.Connect(detector.get_output_port(0), ekf.get_input_port(0))
         builder.Connect(plant.get_state_output_port(robot.base_instance), ekf.get_input_port(1))
         patient_estimate = ekf.get_output_port(0)
@@ -321,9 +334,17 @@ def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> d
     metrics = monitor.metrics(monitor_context)
     logs = {name: sink.FindLog(context) for name, sink in built.logs.items()}
     interventions = int(np.sum(logs["intervened"].data())) if "intervened" in logs else 0
+    estimate, true = logs["patient_estimate"].data().T, logs["true_patient"].data().T
+    count = min(len(estimate), len(true))
+    tracked = np.all(np.isfinite(estimate[:count, :2]), axis=1)
+    position_error = np.linalg.norm(estimate[:count, :2] - true[:count, :2], axis=1)[tracked]
+    velocity_error = np.linalg.norm(estimate[:count, 2:] - true[:count, 2:], axis=1)[tracked]
     sim_time = context.get_time()
     metrics.update(
         filter_interventions=interventions,
+        patient_tracked_share=float(tracked.mean()) if count else 0.0,
+        patient_position_rmse_m=float(np.sqrt(np.mean(position_error**2))) if tracked.any() else math.nan,
+        gait_velocity_rmse_mps=float(np.sqrt(np.mean(velocity_error**2))) if tracked.any() else math.nan,
         simulated_time_s=sim_time,
         wall_time_s=wall,
         real_time_factor=sim_time / wall if wall > 0 else math.inf,
