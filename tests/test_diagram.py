@@ -1,0 +1,89 @@
+"""The full co-navigation Diagram: typed config, an episode end to end, the CLI around it."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conav_drake.cli import main
+from conav_drake.config import ConfigError
+from conav_drake.diagram import CoNavDiagramConfig, graphviz_string, load_diagram_config, make_conav_diagram, run_episode
+
+FAST = dict(policy="straight", perception="ground_truth", humans=3, seed=1)
+
+
+def test_config_typo_is_an_error_naming_the_field(tmp_path):
+    path = tmp_path / "diagram.yaml"
+    path.write_text("polcy: orca\n")
+    with pytest.raises(ConfigError, match="polcy"):
+        load_diagram_config(path)
+    path.write_text("perception: lidar_magic\n")
+    with pytest.raises(ConfigError, match="perception: must be one of \\['ground_truth', 'ekf'\\]"):
+        load_diagram_config(path)
+    path.write_text("plant:\n  time_step: 0.005\nhumans: 4\n")
+    config = load_diagram_config(path)
+    assert config.plant.time_step == 0.005 and config.humans == 4
+    with pytest.raises(ConfigError, match="plant.time_step"):
+        load_diagram_config(path, plant=type(config.plant)(time_step=0.0))
+
+
+def test_the_diagram_has_every_box_of_the_data_flow():
+    built = make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3))
+    assert {"crowd_generator", "patient_gait", "rear_lidar", "front_lidar", "leg_detector", "gait_ekf",
+            "conav_policy", "safety_filter", "safety_stop", "episode_monitor"} <= set(built.systems)
+    without = make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3, filter=False, stop=False, perception="ground_truth"))
+    assert not {"safety_filter", "safety_stop", "leg_detector", "gait_ekf"} & set(without.systems)
+
+
+def test_an_episode_ends_with_an_outcome_and_metrics():
+    result = run_episode(CoNavDiagramConfig(**FAST))
+    metrics = result["metrics"]
+    assert metrics["outcome"] in ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
+    # The simulation stopped at the tick that decided the outcome.
+    assert metrics["simulated_time_s"] == pytest.approx(metrics["steps"] * 0.25, abs=0.02)
+    assert metrics["real_time_factor"] > 0 and metrics["filter_interventions"] >= 0
+    robot = result["logs"]["robot_state"].data()
+    assert np.all(np.isfinite(robot))
+
+
+def test_same_seed_same_episode():
+    a = run_episode(CoNavDiagramConfig(**FAST))["metrics"]
+    b = run_episode(CoNavDiagramConfig(**FAST))["metrics"]
+    for key in ("outcome", "steps", "min_human_distance_m", "path_length_m", "filter_interventions"):
+        assert a[key] == b[key], key
+
+
+def test_graphviz_source_is_stable():
+    config = CoNavDiagramConfig(policy="straight", perception="ground_truth")
+    assert graphviz_string(config) == graphviz_string(config)
+    assert "conav_drake.systems.safety_filter.SafetyFilter" in graphviz_string(config)
+
+
+def test_simulate_cli_writes_json_plot_and_replay(tmp_path):
+    out = tmp_path / "sim.json"
+    args = ["simulate", "--policy", "straight", "--perception", "ground_truth", "--humans", "2", "--seed", "3",
+            "--json", str(out), "--plot", str(tmp_path / "p.png"), "--html", str(tmp_path / "r.html")]
+    assert main(args) == 0
+    payload = json.loads(out.read_text())
+    (episode,) = payload["episodes"]
+    assert {"outcome", "nav_time_s", "min_human_distance_m", "filter_interventions"} <= set(episode)
+    assert payload["real_time_factor"] > 0
+    html = (tmp_path / "r.html").read_text()
+    assert "<script" in html and len(html) > 100_000  # self-contained: the viewer is inlined
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_evaluate_drake_engine_json(tmp_path):
+    out = tmp_path / "e.json"
+    assert main(["evaluate", "--engine", "drake", "--policy", "straight", "--scenario", "circle_crossing",
+                 "--humans", "2", "--episodes", "2", "--perception", "ground_truth", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["episodes"] == 2 and summary["engine"] == "drake"
+    assert set(summary["metrics"]) >= {"success", "collision_dynamic", "collision_static", "contact_loss", "timeout", "nav_time_s"}
+    assert 0.0 <= summary["intervention_rate"] <= 1.0
+
+
+def test_unknown_policy_is_a_clear_error(capsys):
+    assert main(["simulate", "--policy", "teleport", "--perception", "ground_truth", "--no-html"]) == 2
+    assert "teleport" in capsys.readouterr().err
