@@ -56,6 +56,16 @@ class SafetyStop:
         self.stopped = np.zeros(batch_size, dtype=bool)
         self._in_contact_ticks = np.zeros(batch_size, dtype=np.int64)
 
+    def memory(self) -> np.ndarray:
+        """(B, 2) what the machine remembers: [stopped, ticks in contact], e.g. for a Drake context."""
+        return np.stack([self.stopped.astype(float), self._in_contact_ticks.astype(float)], axis=1)
+
+    def set_memory(self, memory) -> None:
+        """Restores what `memory()` returned."""
+        memory = np.asarray(memory, dtype=float).reshape(len(self.stopped), 2)
+        self.stopped = memory[:, 0] > 0.5
+        self._in_contact_ticks = memory[:, 1].astype(np.int64)
+
     def reset(self, episodes: np.ndarray | None = None) -> None:
         """Back to MOVING for the episodes in the bool mask (all when None), e.g. on env reset."""
         which = slice(None) if episodes is None else np.asarray(episodes, dtype=bool)

@@ -63,11 +63,11 @@ class SafetyStop(LeafSystem):
     def _tick(self, context, state) -> None:
         logic = self._logic
         memory = state.get_mutable_discrete_state(self._memory)
-        logic.stopped[0], logic._in_contact_ticks[0] = bool(memory.get_value()[0]), int(memory.get_value()[1])
+        logic.set_memory(memory.get_value())
         command = self.get_input_port(0).Eval(context)
         distance = self.contact_distance(context)
         decision = logic.step(np.array([distance]), command[None])
         state.get_mutable_discrete_state(self._command).set_value(decision.commands[0])
         state.get_mutable_discrete_state(self._stopped).set_value([float(decision.stopped[0])])
         state.get_mutable_discrete_state(self._distance).set_value([distance])
-        memory.set_value([float(logic.stopped[0]), float(logic._in_contact_ticks[0])])
+        memory.set_value(logic.memory()[0])

@@ -61,3 +61,19 @@ def test_bad_inputs_name_the_field():
         SafetyStop(batch_size=2).step([0.1], np.zeros((2, 2)))
     with pytest.raises(ValueError, match="commands"):
         SafetyStop().step([0.1], [[np.nan, 0.0]])
+
+
+def test_memory_round_trip_resumes_the_same_machine():
+    import numpy as np
+
+    from conav_drake.control.safety_stop import SafetyStop
+
+    a = SafetyStop(batch_size=2)
+    a.step(np.array([0.3, 0.1]), np.ones((2, 2)))
+    a.step(np.array([0.1, 0.1]), np.ones((2, 2)))
+    b = SafetyStop(batch_size=2)
+    b.set_memory(a.memory())
+    for d in ([0.1, 0.3], [0.1, 0.1], [0.1, 0.1]):
+        x, y = a.step(np.array(d), np.ones((2, 2))), b.step(np.array(d), np.ones((2, 2)))
+        np.testing.assert_array_equal(x.commands, y.commands)
+        np.testing.assert_array_equal(x.stopped, y.stopped)
