@@ -50,7 +50,7 @@ class NetworkConfig:
     node_embedding_size: int = 64
     node_rnn_size: int = 128
     head_size: int = 64
-    lidar_beams: int = 72  # V2's RNN_s input: the front scan pooled to this many sectors
+    lidar_beams: int = 91  # V2's RNN_s input: the front scan at 3 deg steps (the world's lidar observation)
     robot_node_size: int = 9
     robot_temporal_edge_size: int = 4
     # Exploration std exp(-1.5) = 0.22 m/s: larger noise breaks contact within a step or two

@@ -13,7 +13,7 @@ from conav_drake.policy.network import (
 BATCH, HUMANS = 4, 6
 
 
-def make_obs(generator: torch.Generator, lidar_beams: int = 72, batch: int = BATCH, humans: int = HUMANS):
+def make_obs(generator: torch.Generator, lidar_beams: int = 91, batch: int = BATCH, humans: int = HUMANS):
     return {
         "spatial_edges": torch.randn(batch, humans, 2, generator=generator),
         "visible_mask": torch.rand(batch, humans, generator=generator) > 0.3,
@@ -84,7 +84,7 @@ def test_variable_number_of_humans_padding_is_inert(network):
 
 def test_parameter_counts_are_stable_and_near_the_paper():
     counts = {v: count_parameters(CoNavNetwork(NetworkConfig(variant=v))) for v in ("dsrnn", "v1", "v2")}
-    assert counts == {"dsrnn": 471_685, "v1": 620_485, "v2": 773_765}
+    assert counts == {"dsrnn": 471_685, "v1": 620_485, "v2": 774_981}
     assert abs(counts["v1"] - 613_294) / 613_294 < 0.02  # paper, Sec. 4.2.1
     assert abs(counts["v2"] - 766_617) / 766_617 < 0.02  # paper, Sec. 4.2.2
     assert parameter_breakdown(CoNavNetwork(NetworkConfig(variant="v1")))["total"] == counts["v1"]
