@@ -7,7 +7,7 @@ import json
 import os
 from pathlib import Path
 
-from conav_drake.commands.perception_train import DEFAULT_CLASSICAL, DEFAULT_WEIGHTS
+from conav_drake.commands.perception_train import DEFAULT_CLASSICAL, DEFAULT_WEIGHTS, display_path
 
 
 def add_parser(subparsers) -> None:
@@ -20,8 +20,10 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--plot", type=Path, help="PNG: scan, grid, detections, EKF track (default: next to --json)")
     parser.add_argument("--table", type=Path, help="Markdown table (default: next to --json)")
     parser.add_argument("--config", type=Path, help="EvalConfig YAML (conav_drake.perception.evaluation.EvalConfig)")
-    parser.add_argument("--unet", type=Path, default=DEFAULT_WEIGHTS, help="U-Net safetensors (JSON next to it)")
-    parser.add_argument("--classical", type=Path, default=DEFAULT_CLASSICAL, help="classical detector JSON")
+    parser.add_argument("--unet", type=Path, default=DEFAULT_WEIGHTS,
+                        help=f"U-Net safetensors, JSON next to it (default {display_path(DEFAULT_WEIGHTS)})")
+    parser.add_argument("--classical", type=Path, default=DEFAULT_CLASSICAL,
+                        help=f"classical detector JSON (default {display_path(DEFAULT_CLASSICAL)})")
     parser.add_argument("--episodes", type=int, help="test episodes (overrides the config)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(func=run)
@@ -52,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"{name} detector was made for grid {detector.grid}, the test set uses {config.scene.grid}")
     with tqdm(total=7, desc="simulating test set", disable=args.no_progress) as bar:
         results, plot_data = evaluate(config, unet, classical, progress=bar)
-    results["weights"] = {"unet": str(args.unet), "classical": str(args.classical)}
+    results["weights"] = {"unet": display_path(args.unet), "classical": display_path(args.classical)}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(results, indent=2) + "\n")
     table = results_table(results)

@@ -9,8 +9,18 @@ import shlex
 import sys
 from pathlib import Path
 
-DEFAULT_WEIGHTS = Path("models/perception/unet_legs.safetensors")
-DEFAULT_CLASSICAL = Path("models/perception/classical_legs.json")
+# The shipped detectors live in the repository's models/perception/, wherever conav is run from.
+REPOSITORY = Path(__file__).resolve().parents[2]
+DEFAULT_WEIGHTS = REPOSITORY / "models" / "perception" / "unet_legs.safetensors"
+DEFAULT_CLASSICAL = REPOSITORY / "models" / "perception" / "classical_legs.json"
+
+
+def display_path(path: Path) -> str:
+    """`path` relative to the repository when inside it (stable in committed outputs)."""
+    try:
+        return str(Path(path).resolve().relative_to(REPOSITORY))
+    except ValueError:
+        return str(path)
 
 
 def add_parser(subparsers) -> None:
@@ -24,7 +34,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--config", type=Path, help="TrainConfig YAML (fields of conav_drake.perception.training.TrainConfig)")
     parser.add_argument("--steps", type=int, help="total optimizer steps (overrides the config)")
     parser.add_argument("--weights", type=Path, help=f"output: U-Net safetensors (+ .json next to it), default "
-                        f"{DEFAULT_WEIGHTS}; classical JSON, default {DEFAULT_CLASSICAL}")
+                        f"{display_path(DEFAULT_WEIGHTS)}; classical JSON, default {display_path(DEFAULT_CLASSICAL)}")
     parser.add_argument("--checkpoint", type=Path, default=Path("out/perception/unet_checkpoint.pt"))
     parser.add_argument("--log", type=Path, default=Path("out/perception/unet_train_log.csv"), help="CSV training log")
     parser.add_argument("--resume", action="store_true", help="continue from --checkpoint if it exists")

@@ -9,8 +9,10 @@ or validation split uses. Measured:
 - the tracker + EKF fed by U-Net detections and noisy odometry: patient-position and gait-velocity
   RMSE in {R} against the pelvis truth, NEES (4-D state) and NIS (2-D innovation) averaged over the
   episodes at each scan, with their 95% chi-square bounds, the share of scans whose average lies
-  inside them, and identity switches of the identity-keeping tracker vs the paper's literal
-  "closest pair to the rear" rule.
+  inside them; identity switches (changes of whose legs were fused: an excursion onto a
+  passer-by's legs and back counts two) and scans that fused non-patient legs, for the
+  identity-keeping tracker and for the paper's literal "closest pair to the rear" rule;
+- faults (`fault_metrics`): faulty scans and a 2 s full occlusion of the patient.
 """
 
 from __future__ import annotations
@@ -266,9 +268,12 @@ def evaluate(config: EvalConfig, unet_detector, classical_detector, progress=Non
     log = run_tracker(episodes, unet_detections, config.tracker, config.odometry_noise_std, seed=TEST_SEED)
     results["ekf"] = track_metrics(episodes, log, config.warmup_s)
     results["ekf"]["identity_switches"] = identity_switches(log.identity)
+    results["ekf"]["scans_fused_not_patient"] = int(np.sum((log.identity != 0) & (log.identity != -2)))
     closest = dataclasses.replace(config.tracker, association="closest")
     closest_log = run_tracker(episodes, unet_detections, closest, config.odometry_noise_std, seed=TEST_SEED)
     results["ekf"]["identity_switches_closest_rule"] = identity_switches(closest_log.identity)
+    results["ekf"]["scans_fused_not_patient_closest_rule"] = int(
+        np.sum((closest_log.identity != 0) & (closest_log.identity != -2)))
     results["ekf"]["velocity_rmse_mps_closest_rule"] = track_metrics(episodes, closest_log, config.warmup_s)["velocity_rmse_mps"]
     tick("faults")
     results["faults"] = fault_metrics(config, unet_detector, classical_detector)
@@ -327,6 +332,7 @@ def plot_evaluation(plot_data: dict, unet_detector, path, episode: int = 0, scan
     ax.imshow(image, origin="lower", extent=extent)
     ax.scatter(truth[:, 1], truth[:, 0], s=80, facecolors="none", edgecolors="w")
     ax.scatter(unet.positions[:, 1], unet.positions[:, 0], marker="x", c="c")
+    ax.invert_xaxis()  # a top view: +y_L (the lidar's left) to the left
     ax.set(xlabel="y_L [m]", ylabel="x_L [m]", title="occupancy grid (red), U-Net leg probability (green)")
 
     times = np.arange(steps) * episodes.config.dt_s
@@ -372,6 +378,8 @@ def results_table(results: dict) -> str:
         ("NIS mean (2-D)", ekf["nis_mean"], f"in {ekf['nis_bounds']}"),
         ("identity switches (tracker)", ekf["identity_switches"], ""),
         ("identity switches (closest-to-rear rule)", ekf["identity_switches_closest_rule"], ""),
+        ("scans fusing non-patient legs (tracker / closest rule)",
+         f"{ekf['scans_fused_not_patient']} / {ekf['scans_fused_not_patient_closest_rule']}", ""),
     ]
     faults = results["faults"]
     rows += [
