@@ -69,7 +69,8 @@ class CoNavDiagramConfig:
     ekf_midpoint_std_m: float = 0.03
     crowd_geometry: str = "legs"
     lidar_noise: bool = True
-    lidar_period_s: float = 0.1
+    lidar_period_s: float = 0.1  # rear lidar, leg detector and EKF (the paper's 10 Hz scans)
+    front_lidar_period_s: float = 0.25  # the front scan feeds only the 4 Hz policy (V2)
     plant: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(time_step=0.01, discrete_contact_approximation="sap")
     )
@@ -82,8 +83,9 @@ class CoNavDiagramConfig:
                 raise ConfigError(f"{name}: must be one of {list(allowed)}, got {value!r}")
         if self.patient_model not in (None, "coupled", "paper"):
             raise ConfigError(f"patient_model: must be 'coupled', 'paper' or null, got {self.patient_model!r}")
-        if not self.lidar_period_s > 0:
-            raise ConfigError(f"lidar_period_s: must be > 0, got {self.lidar_period_s}")
+        for name in ("lidar_period_s", "front_lidar_period_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
         if self.plant.time_step <= 0:
             raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
 
@@ -193,9 +195,13 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
 
     lidar_model = LidarModel()
     lidars = {}
-    for index, (name, frame) in enumerate((("rear_lidar", robot.rear_lidar_frame), ("front_lidar", robot.front_lidar_frame))):
+    mounts = (
+        ("rear_lidar", robot.rear_lidar_frame, config.lidar_period_s),
+        ("front_lidar", robot.front_lidar_frame, config.front_lidar_period_s),
+    )
+    for index, (name, frame, period) in enumerate(mounts):
         lidar = add(name, PlanarLidar(
-            plant, scene_graph.model_inspector(), frame, lidar_model, config.lidar_period_s,
+            plant, scene_graph.model_inspector(), frame, lidar_model, period,
             seed=config.seed * 2 + index, noisy=config.lidar_noise, excluded_bodies=robot.bodies,
         ))
         builder.Connect(scene_graph.get_query_output_port(), lidar.get_input_port(0))
