@@ -1,7 +1,6 @@
 """The full co-navigation Diagram: typed config, an episode end to end, the CLI around it."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

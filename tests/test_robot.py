@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.geometry import Box, Role
+from pydrake.geometry import Box
 from pydrake.multibody.plant import MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder

@@ -10,12 +10,10 @@ from conav_drake.systems.patient_gait import PatientGait
 from conav_drake.world.config import PatientConfig
 from conav_drake.world.patients import PatientState, patient_velocity
 
-from .conftest import build_scene
 
 
 def make_gait_diagram(speed=0.0, config=PatientConfig(), connect=True):
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from conav_drake.robot import add_co_navigation_plant
 
     builder = DiagramBuilder()

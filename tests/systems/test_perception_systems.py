@@ -1,6 +1,5 @@
 """LegDetector and GaitEkf LeafSystems on the co-navigation plant's rear scan."""
 
-import math
 
 import numpy as np
 import pytest

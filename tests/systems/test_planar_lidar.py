@@ -128,7 +128,6 @@ def test_unsupported_shape_is_a_clear_error():
 
     from .conftest import add_static_obstacle
 
-    builder, plant, scene_graph, robot, patient = None, None, None, None, None
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.systems.framework import DiagramBuilder
 
