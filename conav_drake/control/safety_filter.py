@@ -460,6 +460,9 @@ class SafetyFilter:
                     results.append(self._result(u, u_policy, "optimal", violation(u), cap, hard.info.status,
                                                 iterations, solve_time))
                     continue
+            # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
+            # infeasibility certificate); the next tick starts that problem afresh instead.
+            slot.hard.warm_start(x=np.zeros(2), y=np.zeros(m))
             # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
             soft_result, soft_time, soft_iterations = self._solve(
                 slot.soft, q=slot.q, l=slot.lower, u=slot.upper, Ax=slot.Ax
@@ -469,8 +472,17 @@ class SafetyFilter:
             u = np.array(soft_result.x[:2]) if soft_result.x is not None else np.full(2, np.nan)
             solved = soft_result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(u))
             outcome = "relaxed" if solved and c.on_infeasible == "relax" else "brake"
+            if not solved:
+                slot.soft.warm_start(x=np.zeros(len(slot.q)), y=np.zeros(len(slot.lower)))
             if outcome == "brake":
                 u = np.zeros(2)
+            else:
+                # The speed rows are hard, but OSQP meets them only to its tolerance: scale u back
+                # into the speed polygon (it contains 0, so the scaled command is inside).
+                reach = float(np.max(-a_i[self._speed_rows] @ u))
+                limit = -float(b_i[self._speed_rows][0])
+                if reach > limit:
+                    u = u * (limit / reach)
             results.append(self._result(u, u_policy, outcome, violation(u), cap, soft_result.info.status,
                                         iterations, solve_time))
         return results
