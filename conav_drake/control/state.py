@@ -189,6 +189,8 @@ class CoNavBatch:
     def stack(states: list[CoNavState]) -> "CoNavBatch":
         """Pads validated states into one batch (ragged humans / obstacles masked)."""
         b = len(states)
+        if b == 1:
+            return CoNavBatch._of_one(states[0])
 
         def padded(name: str, tail: tuple[int, ...]):
             values = [getattr(s, name) for s in states]
@@ -225,6 +227,28 @@ class CoNavBatch:
             patient_known=known,
             patient_velocity=np.stack([s.patient_velocity for s in states]),
             handle_in_base=np.stack([s.handle_in_base for s in states]),
+        )
+
+    @staticmethod
+    def _of_one(state: CoNavState) -> "CoNavBatch":
+        """A batch of one without padding copies (the single-tick filter's path)."""
+        known = state.patient_position is not None
+        return CoNavBatch(
+            robot_position=state.robot_position[None],
+            robot_heading=np.array([state.robot_heading]),
+            robot_radius=np.array([state.robot_radius]),
+            human_positions=state.human_positions[None],
+            human_velocities=state.human_velocities[None],
+            human_radii=state.human_radii[None],
+            human_mask=state.human_mask[None],
+            obstacle_points=state.obstacle_points[None],
+            point_mask=np.ones((1, len(state.obstacle_points)), dtype=bool),
+            obstacle_segments=state.obstacle_segments[None],
+            segment_mask=np.ones((1, len(state.obstacle_segments)), dtype=bool),
+            patient_position=(state.patient_position if known else np.zeros(2))[None],
+            patient_known=np.array([known]),
+            patient_velocity=state.patient_velocity[None],
+            handle_in_base=state.handle_in_base[None],
         )
 
     def handle_positions(self) -> np.ndarray:
