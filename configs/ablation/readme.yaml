@@ -1,13 +1,13 @@
 # The run behind the README table (docs/control.md): the default grid with 200 episodes per cell
-# (50 for the MPC, which costs ~10 ms per tick and episode), so that it finishes in well under an
-# hour on two shared cores. conav ablate --config configs/ablation/readme.yaml
+# (20 for the MPC, which costs ~10-15 ms per tick and episode), so that it finishes within an
+# hour on two cores shared with other jobs. conav ablate --config configs/ablation/readme.yaml
 policies: [straight, orca, mpc]
-filters: ["off", osqp, osqp_no_speed_table]
+filters: ["off", osqp]
 stops: ["off", "on"]
 humans: [5, 10, 17]
 scenarios: [circle_crossing, hospital_corridor]
 episodes: 200
-episodes_per_policy: {mpc: 50}
+episodes_per_policy: {mpc: 20}
 batch: 50
 seed: 0
 workers: 2
@@ -16,9 +16,6 @@ human_source: truth
 filter_variants:
   osqp:               # SafetyFilterConfig defaults otherwise (Joosse speed table: 0.4 m/s within 1.2 m)
     obstacle_margin_m: 0.35
-  osqp_no_speed_table:  # the same without the Joosse cap: is slowing near people safer here?
-    obstacle_margin_m: 0.35
-    speed_limits: []
 stop:
   stop_distance_m: 0.20   # the paper's 0.25 m rule with a 5 cm margin (see control/ablation.py)
   resume_distance_m: 0.15
