@@ -39,6 +39,17 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+def _cpu_model() -> str:
+    """The CPU's model name (Linux), for the training record."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return host.processor() or "unknown CPU"
+
+
 def training_scenario(args):
     from conav_drake.world.config import scenario_config
 
@@ -83,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         "model": args.model,
         "scenario": to_dict(scenario),
-        "machine": f"{host.machine()} {host.processor() or ''}".strip() + f", torch threads {args.threads}",
+        "machine": f"{_cpu_model()} ({host.machine()}), torch threads {args.threads}",
     }
     if args.init is not None:
         from conav_drake.policy.checkpoint import load_weights_into

@@ -1,0 +1,50 @@
+"""Copies a training run's policy into models/policies/ with its log and a provenance note.
+
+Usage: .venv/bin/python scripts/ship_policy.py MODEL RUN_DIR [STAGE0_DIR]
+Writes models/policies/MODEL.safetensors, MODEL_log.csv and MODEL.md (command, steps, wall time,
+machine, and the curriculum stage it started from, all read from the checkpoint's metadata).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+from conav_drake.policy.checkpoint import load_policy, read_metadata
+from conav_drake.policy.network import parameter_breakdown
+
+DESTINATION = Path(__file__).resolve().parent.parent / "models" / "policies"
+
+
+def describe(training: dict) -> str:
+    return (f"- command: `{training.get('command')}`\n- environment steps: {training.get('env_steps'):,}\n"
+            f"- PPO updates: {training.get('updates')}\n- wall time: {training.get('wall_time_s', 0) / 60:.1f} min\n"
+            f"- machine: {training.get('machine')}\n")
+
+
+def main(model: str, run_dir: str) -> None:
+    run = Path(run_dir)
+    checkpoint = run / "policy.safetensors"
+    network, _ = load_policy(checkpoint)  # refuses a corrupt or foreign file
+    metadata = read_metadata(checkpoint)
+    training = metadata["training"]
+    DESTINATION.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(checkpoint, DESTINATION / f"{model}.safetensors")
+    shutil.copyfile(run / "log.csv", DESTINATION / f"{model}_log.csv")
+    note = [f"# `{model}.safetensors`\n", f"{network.config.variant} network, "
+            f"{parameter_breakdown(network)['total']:,} trainable parameters. Trained with `conav train`:\n",
+            describe(training)]
+    stage = training.get("initialised_from")
+    if stage:
+        note += [f"\nInitialised from `{stage['path']}` (curriculum stage 0), which was trained with:\n",
+                 describe(stage.get("training", {}))]
+    note.append(f"\nTraining log: `{model}_log.csv` (one row per PPO update). Continue it with "
+                f"`scripts/train_curriculum.sh {model} 5`: it resumes from `models/training/` "
+                "(saved there by `scripts/save_training.sh`).\n")
+    (DESTINATION / f"{model}.md").write_text("".join(note))
+    print(f"shipped {model} from {run}")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:3])
