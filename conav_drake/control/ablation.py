@@ -363,7 +363,7 @@ def write_plots(results: list[dict], directory: Path) -> list[Path]:
             ax.annotate(f"{c['policy']} {c['humans']}h", (collisions, 100 * m["success"]), fontsize=6)
         ax.set_xlabel("collision rate (dynamic + static) %")
         ax.set_ylabel("success rate %")
-        ax.set_title(f"{scenario}: blue = no filter, orange = filter; o = no stop, s = stop")
+        ax.set_title(f"{scenario}: blue = no filter, orange = filter; o = no stop, s = stop", fontsize=9)
     paths.append(_save(fig, directory / "success_vs_collision.png"))
 
     filtered = [r for r in results if "filter" in r]
