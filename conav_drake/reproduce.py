@@ -59,15 +59,13 @@ def paper_rows(table: int) -> list[dict]:
 def measure_cell(model: str, scenario_name: str, humans: int, patient_model: str, episodes: int, seed: int) -> dict:
     """One measured cell on the fast world; raises ConfigError if the model's checkpoint is missing."""
     from conav_drake.evaluate import run_episodes, summarize
-    from conav_drake.policy.runner import load_any_policy
+    from conav_drake.policy.runner import load_any_policy, scenario_for_policy
     from conav_drake.world.config import scenario_config
     from conav_drake.world.world import CoNavWorld
 
     scenario = scenario_config(scenario_name, humans=humans)
     scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=patient_model))
-    if model == "v2":
-        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
-    world = CoNavWorld(scenario, min(64, episodes), seed=seed)
+    world = CoNavWorld(scenario_for_policy(scenario, model), min(64, episodes), seed=seed)
     policy = load_any_policy(model, world)
     summary = summarize(run_episodes(world, policy, episodes))
     metrics = summary["metrics"]

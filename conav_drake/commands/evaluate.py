@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         summary.update(extra, filter=config.filter, stop=config.stop, perception=config.perception)
         batch = 1
     else:
-        from conav_drake.policy.runner import load_any_policy
+        from conav_drake.policy.runner import load_any_policy, scenario_for_policy
         from conav_drake.world.config import scenario_config
         from conav_drake.world.world import CoNavWorld
 
@@ -70,8 +70,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario_config(args.scenario, humans=args.humans)
         if args.patient is not None:
             scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient))
-        if args.policy == "v2" and not scenario.observation.lidar:
-            scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+        scenario = scenario_for_policy(scenario, args.policy)
         world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
         policy = load_any_policy(args.policy, world)
         summary = summarize(run_episodes(world, policy, args.episodes, progress=True))

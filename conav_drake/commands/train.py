@@ -51,6 +51,7 @@ def _cpu_model() -> str:
 
 
 def training_scenario(args):
+    from conav_drake.policy.runner import scenario_for_policy
     from conav_drake.world.config import scenario_config
 
     scenario = scenario_config(args.scenario, humans=args.humans)
@@ -60,9 +61,7 @@ def training_scenario(args):
         scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
     if args.patient_model:
         scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient_model))
-    if args.model == "v2" and not scenario.observation.lidar:
-        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
-    return dataclasses.replace(scenario)  # re-run validation of the combined config
+    return scenario_for_policy(scenario, args.model)
 
 
 def run(args: argparse.Namespace) -> int:

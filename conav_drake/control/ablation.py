@@ -164,14 +164,15 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     """Runs one cell; returns its metrics and the safety layer's statistics (plain data)."""
     from conav_drake.control.world_adapter import FilterLayer, MpcPolicy, SafetyStack, StopLayer
     from conav_drake.evaluate import run_episodes, summarize
+    from conav_drake.policy.runner import scenario_for_policy
     from conav_drake.world.config import scenario_config
     from conav_drake.world.policies import make_policy
     from conav_drake.world.world import CoNavWorld
 
     start = time.perf_counter()
     scenario = scenario_config(cell.scenario, humans=cell.humans)
-    if cell.policy == "v2":
-        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, lidar=True))
+    if cell.policy in LEARNED:
+        scenario = scenario_for_policy(scenario, config.checkpoints[cell.policy])
     world = CoNavWorld(scenario, min(config.batch, cell.episodes), seed=config.seed)
     if cell.policy == "mpc":
         policy = MpcPolicy(world, config.mpc, config.human_source)

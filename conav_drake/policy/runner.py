@@ -56,6 +56,29 @@ class LearnedPolicy:
         self.hidden = reset_hidden(self.hidden, torch.as_tensor(np.asarray(done, dtype=bool)))
 
 
+def policy_variant(name_or_path: str) -> str | None:
+    """The network variant a `--policy` value names (None for scripted policies)."""
+    from conav_drake.world.policies import SCRIPTED_POLICIES
+
+    if name_or_path in SCRIPTED_POLICIES:
+        return None
+    if name_or_path in SHIPPED_MODELS:
+        return name_or_path
+    from conav_drake.policy.checkpoint import read_metadata
+
+    return read_metadata(checkpoint_path(name_or_path))["network"].get("variant")
+
+
+def scenario_for_policy(scenario, name_or_path: str):
+    """The scenario with what the policy observes switched on: V2 reads the front-lidar vector."""
+    import dataclasses
+
+    if policy_variant(name_or_path) == "v2" and not scenario.observation.lidar:
+        observation = dataclasses.replace(scenario.observation, lidar=True)
+        scenario = dataclasses.replace(scenario, observation=observation)
+    return scenario
+
+
 def checkpoint_path(name_or_path: str) -> Path:
     """The checkpoint a `--policy` value names: a shipped model or a file path."""
     if name_or_path in SHIPPED_MODELS:
