@@ -338,6 +338,7 @@ def markdown_tables(results: list[dict], effects: list[dict]) -> str:
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
