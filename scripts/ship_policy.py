@@ -13,6 +13,7 @@ from pathlib import Path
 
 from conav_drake.policy.checkpoint import load_policy, read_metadata
 from conav_drake.policy.network import parameter_breakdown
+from conav_drake.policy.ppo import PPOTrainer
 
 DESTINATION = Path(__file__).resolve().parent.parent / "models" / "policies"
 
@@ -32,6 +33,8 @@ def main(model: str, run_dir: str) -> None:
     DESTINATION.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(checkpoint, DESTINATION / f"{model}.safetensors")
     shutil.copyfile(run / "log.csv", DESTINATION / f"{model}_log.csv")
+    # Rows logged after the last checkpoint describe updates this file does not contain.
+    PPOTrainer._truncate_log(DESTINATION / f"{model}_log.csv", int(training["updates"]))
     note = [f"# `{model}.safetensors`\n", f"{network.config.variant} network, "
             f"{parameter_breakdown(network)['total']:,} trainable parameters. Trained with `conav train`:\n",
             describe(training)]
