@@ -34,7 +34,7 @@ def main(model: str, run_dir: str) -> None:
     shutil.copyfile(checkpoint, DESTINATION / f"{model}.safetensors")
     shutil.copyfile(run / "log.csv", DESTINATION / f"{model}_log.csv")
     # Rows logged after the last checkpoint describe updates this file does not contain.
-    PPOTrainer._truncate_log(DESTINATION / f"{model}_log.csv", int(training["updates"]))
+    PPOTrainer.truncate_log(DESTINATION / f"{model}_log.csv", int(training["updates"]))
     note = [f"# `{model}.safetensors`\n", f"{network.config.variant} network, "
             f"{parameter_breakdown(network)['total']:,} trainable parameters. Trained with `conav train`:\n",
             describe(training)]

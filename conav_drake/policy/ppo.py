@@ -270,11 +270,11 @@ class PPOTrainer:
         except Exception as error:  # torch raises several types for a damaged file
             raise ValueError(f"{self.resume_path}: cannot resume from a corrupt trainer state ({error})") from None
         self.load_state_dict(state)
-        self._truncate_log(self.out_dir / "log.csv", self.update)
+        self.truncate_log(self.out_dir / "log.csv", self.update)
         return True
 
     @staticmethod
-    def _truncate_log(path: Path, last_update: int) -> None:
+    def truncate_log(path: Path, last_update: int) -> None:
         """Drops log rows written after the checkpoint, which the resumed run will redo."""
         if not path.is_file():
             return
