@@ -28,17 +28,12 @@ from pydrake.systems.framework import LeafSystem
 
 from conav_drake import platform
 from conav_drake.perception.synthetic import gait_leg_offsets
-from conav_drake.robot import PatientModel, RobotModel
+from conav_drake.robot import PatientModel, RobotModel, planar_pose
 from conav_drake.world.config import PatientConfig
 from conav_drake.world.patients import PatientState, patient_velocity
 
 STEP_LENGTH_M = 0.55  # a patient's short step (slower than the crowd's 0.65 m)
 YAW_GAIN_PER_S = 2.0
-
-
-def _planar(transform: RigidTransform) -> tuple[np.ndarray, float]:
-    x_axis = transform.rotation().col(0)
-    return transform.translation()[:2], math.atan2(x_axis[1], x_axis[0])
 
 
 class PatientGait(LeafSystem):
@@ -106,8 +101,8 @@ class PatientGait(LeafSystem):
 
     def _calc_desired_state(self, context, output) -> None:
         poses = self.get_input_port(1).Eval(context)
-        _, heading = _planar(poses[int(self._base)])
-        _, yaw = _planar(poses[int(self._pelvis)])
+        heading = planar_pose(poses[int(self._base)])[2]
+        yaw = planar_pose(poses[int(self._pelvis)])[2]
         velocity = context.get_discrete_state(self._velocity).get_value()
         speed = float(np.linalg.norm(velocity))
         step = STEP_LENGTH_M if speed > 0.05 else 0.0

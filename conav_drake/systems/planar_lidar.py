@@ -24,6 +24,7 @@ from pydrake.systems.framework import LeafSystem
 
 from conav_drake.perception.lidar import LidarModel
 from conav_drake.perception.raycast import cast_rays
+from conav_drake.robot import planar_pose
 from conav_drake.systems.scene_slice import SceneSlicer, collision_geometries_of
 from conav_drake.systems.timing import timed
 
@@ -79,13 +80,11 @@ class PlanarLidar(LeafSystem):
     def _scan(self, context, state) -> None:
         query = self.get_input_port(0).Eval(context)
         X_WL = self.lidar_pose_in_world(context)
-        origin = X_WL.translation()
-        x_axis = X_WL.rotation().col(0)
-        yaw = float(np.arctan2(x_axis[1], x_axis[0]))
-        section = self._slicer.slice(query, origin[2])
+        pose = planar_pose(X_WL)  # (x, y, yaw) in the scan plane
+        section = self._slicer.slice(query, X_WL.translation()[2])
         ranges = cast_rays(
-            origin[None, :2],
-            np.array([yaw]),
+            pose[None, :2],
+            pose[2:],
             self._angles,
             circles=section.circles[None],
             segments=section.segments[None],
@@ -96,7 +95,7 @@ class PlanarLidar(LeafSystem):
             rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
             ranges = self._model.corrupt(ranges, rng)
         state.get_mutable_discrete_state(self._ranges).SetFromVector(ranges)
-        state.get_mutable_discrete_state(self._pose).SetFromVector([origin[0], origin[1], yaw])
+        state.get_mutable_discrete_state(self._pose).SetFromVector(pose)
 
 
 __all__ = ["PlanarLidar"]
