@@ -8,6 +8,7 @@ import platform as host
 from pathlib import Path
 
 from conav_drake.config import ConfigError
+from conav_drake.world.config import with_crowd_reacting
 
 
 def add_parser(subparsers) -> None:
@@ -25,6 +26,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--humans", type=int, help="humans per episode (the most, with --humans-min)")
     parser.add_argument("--humans-min", type=int, help="draw the count per episode from U{min..humans}")
     parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")
+    parser.add_argument("--crowd-reacts", choices=("yes", "no"),
+                        help="override whether humans avoid the robot and patient (crowd.react_to_robot)")
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
@@ -35,6 +38,12 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--epochs", type=int, default=5, help="PPO epochs per update")
     parser.add_argument("--checkpoint-minutes", type=float, default=5.0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--keep-checkpoints", action="store_true",
+                        help="keep every checkpoint's policy in DIR/checkpoints/ (for evaluation-based selection)")
+    parser.add_argument("--imitate", metavar="TEACHER",
+                        help="imitation warm start (DAgger) from a scripted teacher, e.g. guide, instead of PPO")
+    parser.add_argument("--beta-decay-fraction", type=float, default=0.5,
+                        help="with --imitate: share of the steps over which the teacher's share of actions falls to 0")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -61,6 +70,8 @@ def training_scenario(args):
         scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
     if args.patient_model:
         scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient_model))
+    if args.crowd_reacts:
+        scenario = with_crowd_reacting(scenario, args.crowd_reacts == "yes")
     return scenario_for_policy(scenario, args.model)
 
 
@@ -82,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         torch_threads=args.threads,
         checkpoint_every_s=60.0 * args.checkpoint_minutes,
+        keep_checkpoints=args.keep_checkpoints,
     )
     torch.manual_seed(args.seed)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
@@ -100,7 +112,16 @@ def run(args: argparse.Namespace) -> int:
 
         init_meta = load_weights_into(network, args.init)
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
-    trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
+    if args.imitate:
+        from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer
+
+        try:
+            imitation = ImitationConfig(teacher=args.imitate, beta_decay_fraction=args.beta_decay_fraction)
+        except ValueError as error:
+            raise ConfigError(f"--imitate/--beta-decay-fraction: {error}") from None
+        trainer = ImitationTrainer(env, network, config, args.steps, args.out, imitation=imitation, meta=meta)
+    else:
+        trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
     if args.resume and trainer.resume():
         print(f"resumed from {trainer.resume_path} at update {trainer.update}/{trainer.num_updates}")
     elif (args.out / "trainer_state.pt").exists():

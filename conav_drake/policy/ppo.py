@@ -53,6 +53,7 @@ class PPOConfig:
     seed: int = 0
     torch_threads: int = 1
     checkpoint_every_s: float = 300.0
+    keep_checkpoints: bool = False  # also keep each checkpoint's policy as checkpoints/policy_UPDATE.safetensors
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "rollout_steps", "update_epochs", "num_minibatches", "torch_threads"):
@@ -122,8 +123,7 @@ class PPOTrainer:
             for _ in range(c.rollout_steps):
                 hidden = reset_hidden(hidden, start)
                 out = self.network(obs, hidden)
-                noise = torch.randn(out.mean.shape, generator=self.generator)
-                action = out.mean + out.log_std.exp() * noise
+                action = self.select_action(out, obs)
                 obs_list.append(obs)
                 starts.append(start)
                 actions.append(action)
@@ -158,6 +158,11 @@ class PPOTrainer:
             "finished": finished,
         }
 
+    def select_action(self, out, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The action the rollout executes: a sample of the policy's Gaussian."""
+        noise = torch.randn(out.mean.shape, generator=self.generator)
+        return out.mean + out.log_std.exp() * noise
+
     def evaluate_sequence(self, obs, starts, hidden):
         """Re-runs the network over a (T, b) sequence; returns means, log_std and values (T, b)."""
         means, values = [], []
@@ -185,22 +190,7 @@ class PPOTrainer:
                 mean, log_std, new_values = self.evaluate_sequence(
                     obs, batch["starts"][:, envs], _select(batch["initial_hidden"], envs)
                 )
-                advantages = batch["advantages"][:, envs]
-                if c.normalize_advantages:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-                loss, diagnostics = ppo_loss(
-                    gaussian_log_prob(batch["actions"][:, envs], mean, log_std),
-                    batch["log_probs"][:, envs],
-                    advantages,
-                    new_values,
-                    batch["values"][:, envs],
-                    batch["returns"][:, envs],
-                    gaussian_entropy(log_std, new_values.shape),
-                    c.clip_coef,
-                    c.value_clip_coef,
-                    c.value_coef,
-                    c.entropy_coef,
-                )
+                loss, diagnostics = self.minibatch_loss(batch, envs, mean, log_std, new_values)
                 self.optimizer.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.network.parameters(), c.max_grad_norm)
@@ -211,6 +201,26 @@ class PPOTrainer:
         summary = {key: float(np.mean(values)) for key, values in stats.items()}
         summary["learning_rate"] = self.optimizer.param_groups[0]["lr"]
         return summary
+
+    def minibatch_loss(self, batch: dict, envs: torch.Tensor, mean, log_std, new_values):
+        """PPO's clipped loss over the minibatch `envs` of the rollout; returns (loss, diagnostics)."""
+        c = self.config
+        advantages = batch["advantages"][:, envs]
+        if c.normalize_advantages:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        return ppo_loss(
+            gaussian_log_prob(batch["actions"][:, envs], mean, log_std),
+            batch["log_probs"][:, envs],
+            advantages,
+            new_values,
+            batch["values"][:, envs],
+            batch["returns"][:, envs],
+            gaussian_entropy(log_std, new_values.shape),
+            c.clip_coef,
+            c.value_clip_coef,
+            c.value_coef,
+            c.entropy_coef,
+        )
 
     # ------------------------------------------------------------------- checkpoint/resume
     def state_dict(self) -> dict:
@@ -260,6 +270,11 @@ class PPOTrainer:
             "wall_time_s": round(self.wall_time_s, 1),
         }
         save_policy(self.policy_path, self.network, observation=self.meta.get("scenario", {}), training=training)
+        if self.config.keep_checkpoints:
+            # Training is noisy: later is not always better, so evaluation picks among these.
+            kept = self.out_dir / "checkpoints" / f"policy_{self.update:06d}.safetensors"
+            kept.parent.mkdir(exist_ok=True)
+            kept.write_bytes(self.policy_path.read_bytes())
 
     def resume(self) -> bool:
         """Loads the last checkpoint in out_dir if there is one; returns whether it did."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Optional, Literal
 
 from conav_drake.config import ConfigError, check_positive, check_range, from_dict, load_yaml
 from conav_drake.platform import BASE_CIRCUMSCRIBED_RADIUS_M, CONTACT_DISTANCE_M, LIDAR_RANGE_MAX_M
@@ -256,9 +256,14 @@ class ScenarioConfig:
     placement_candidates: int = 32
     placement_rounds: int = 64
     placement_restarts: int = 50
+    # Redraw layouts where the robot's disc, kept reward.static_distance_m + this margin from
+    # every obstacle, cannot get from its start to its goal (None: keep every layout).
+    passage_margin_m: Optional[float] = 0.05
 
     def __post_init__(self) -> None:
         check_range("humans", self.humans, 0, 500)
+        if self.passage_margin_m is not None:
+            check_range("passage_margin_m", self.passage_margin_m, 0.0, 5.0)
         if self.humans_min is not None:
             check_range("humans_min", self.humans_min, 0, self.humans)
         check_range("dt_s", self.dt_s, 0.01, 2.0)
@@ -290,3 +295,8 @@ def scenario_config(name_or_path: str, humans: int | None = None) -> ScenarioCon
         check_range("humans", humans, 0, 500)
         config = dataclasses.replace(config, humans=humans, humans_min=None)
     return config
+
+
+def with_crowd_reacting(config: ScenarioConfig, reacts: bool) -> ScenarioConfig:
+    """The scenario with humans that do (True) or do not (False, DS-RNN) avoid the robot and patient."""
+    return dataclasses.replace(config, crowd=dataclasses.replace(config.crowd, react_to_robot=reacts))

@@ -19,6 +19,7 @@ import numpy as np
 
 from conav_drake.config import ConfigError
 from conav_drake.world.config import ScenarioConfig
+from conav_drake.world.navigation import passable
 from conav_drake.world.geometry import (
     Edges,
     Polygons,
@@ -405,10 +406,15 @@ def sample_initial_states(rng: np.random.Generator, layout: Layout, m: int) -> I
     """m independent starting configurations; jammed episodes are redrawn a bounded number of times."""
     config = layout.config
     n = config.humans
-    parts, todo = [], m
+    parts, todo, impassable = [], m, 0
     for _attempt in range(config.placement_restarts + 1):
         polygons = layout.obstacles(rng, todo) if layout.has_obstacles else Polygons.empty(todo)
         start, goal = layout.robot_start_goal(rng, todo)
+        blocked = np.zeros(todo, dtype=bool)
+        if layout.has_obstacles and config.passage_margin_m is not None:
+            clearance = config.robot.radius_m + config.reward.static_distance_m + config.passage_margin_m
+            blocked = ~passable(polygons, start, goal, clearance)
+            impassable += int(blocked.sum())
         if config.crowd.randomize_attributes:
             radius = rng.uniform(*config.crowd.radius_range_m, (todo, n))
             speed = rng.uniform(*config.crowd.speed_range_mps, (todo, n))
@@ -419,11 +425,18 @@ def sample_initial_states(rng: np.random.Generator, layout: Layout, m: int) -> I
         count = rng.integers(low, n + 1, todo)
         present = np.arange(n)[None, :] < count[:, None]
         h_start, h_goal, jammed = place_humans(rng, layout, polygons, start, goal, radius, speed, present)
+        jammed |= blocked
         drawn = InitialStates(polygons, start, goal, h_start, h_goal, radius, speed, present)
         parts.append(drawn.select(np.flatnonzero(~jammed)))
         todo = int(jammed.sum())
         if todo == 0:
             return InitialStates.concatenate(parts)
+    if impassable >= todo * (config.placement_restarts + 1):
+        raise ConfigError(
+            f"passage_margin_m: no drawn layout of scenario {config.kind!r} lets the robot (radius_m "
+            f"{config.robot.radius_m:.2f} + static_distance_m {config.reward.static_distance_m} + passage_margin_m "
+            f"{config.passage_margin_m}) through from start to goal; widen the layout, remove obstacles or set it to null"
+        )
     raise ConfigError(
         f"humans: could not place {n} humans in scenario {config.kind!r} within "
         f"{config.placement_restarts} restarts of {config.placement_rounds} rounds x "

@@ -1,0 +1,97 @@
+"""Imitation warm start (DAgger) for the co-navigation networks, before PPO fine-tuning.
+
+PPO from scratch learns slowly here (docs/policy.md: 28 % success without any humans after 150k
+steps). A privileged teacher (`guide`: ORCA around a patient-following command) succeeds in
+about 90 % of the circle-crossing episodes, so the network first learns to imitate it:
+
+- rollouts as PPO's, but the executed action is the teacher's with probability beta and the
+  network's mean otherwise; beta decays linearly from `beta_start` to `beta_end` over the first
+  `beta_decay_fraction` of the steps, so the network increasingly sees the states its own
+  actions lead to and learns the teacher's answer there (DAgger, Ross et al. 2011, online form);
+- loss per minibatch: mean squared error between the network's mean and the teacher's action,
+  plus `value_coef` times the critic's squared error to the GAE returns of the executed actions,
+  so PPO fine-tuning starts with a critic that already knows the task.
+
+Everything else (whole-sequence minibatches, logging, checkpoints, bit-exact `--resume`) is
+PPOTrainer's. The checkpoint it writes is an ordinary policy checkpoint: `conav train --init`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from conav_drake.config import check_range
+from conav_drake.policy.ppo import PPOTrainer
+
+
+@dataclasses.dataclass
+class ImitationConfig:
+    teacher: str = "guide"
+    beta_start: float = 1.0
+    beta_end: float = 0.0
+    beta_decay_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        from conav_drake.world.policies import SCRIPTED_POLICIES
+
+        if self.teacher not in SCRIPTED_POLICIES:
+            raise ValueError(f"teacher: must be one of {sorted(SCRIPTED_POLICIES)}, got {self.teacher!r}")
+        check_range("beta_start", self.beta_start, 0.0, 1.0)
+        check_range("beta_end", self.beta_end, 0.0, 1.0)
+        check_range("beta_decay_fraction", self.beta_decay_fraction, 1e-9, 1.0)
+
+
+class ImitationTrainer(PPOTrainer):
+    """DAgger on PPOTrainer's machinery; `imitation` picks the teacher and the mixing schedule."""
+
+    def __init__(self, env, network, config, total_steps, out_dir, imitation: ImitationConfig | None = None, meta=None):
+        from conav_drake.world.policies import make_policy
+
+        self.imitation = imitation or ImitationConfig()
+        super().__init__(env, network, config, total_steps, out_dir, meta={**(meta or {}), "imitation": dataclasses.asdict(self.imitation)})
+        self.teacher = make_policy(self.imitation.teacher, env.world)
+        self._labels: list[torch.Tensor] = []
+
+    @property
+    def beta(self) -> float:
+        """Probability of executing the teacher's action in the current update."""
+        m = self.imitation
+        progress = min(1.0, self.update / (m.beta_decay_fraction * self.num_updates))
+        return m.beta_start + (m.beta_end - m.beta_start) * progress
+
+    def select_action(self, out, obs):
+        observation = {key: value.numpy() for key, value in obs.items()}
+        label = torch.as_tensor(self.teacher(observation), dtype=out.mean.dtype)
+        self._labels.append(label)
+        use_teacher = torch.rand(label.shape[0], generator=self.generator) < self.beta
+        return torch.where(use_teacher[:, None], label, out.mean)
+
+    def collect_rollout(self) -> dict:
+        self._labels = []
+        batch = super().collect_rollout()
+        batch["labels"] = torch.stack(self._labels)
+        return batch
+
+    def minibatch_loss(self, batch, envs, mean, log_std, new_values):
+        action_loss = (mean - batch["labels"][:, envs]).pow(2).sum(-1).mean()
+        value_loss = 0.5 * (new_values - batch["returns"][:, envs]).pow(2).mean()
+        loss = action_loss + self.config.value_coef * value_loss
+        return loss, {"imitation_loss": action_loss.item(), "value_loss": value_loss.item()}
+
+    def _log_row(self, finished, summary, elapsed):
+        row = super()._log_row(finished, summary, elapsed)
+        row["beta"] = self.beta
+        return row
+
+
+def teacher_agreement(trainer: ImitationTrainer, batch: dict) -> float:
+    """Mean distance (m/s) between the network's mean and the teacher on a rollout (for tests)."""
+    with torch.no_grad():
+        mean, _, _ = trainer.evaluate_sequence(batch["obs"], batch["starts"], batch["initial_hidden"])
+    return float(np.mean(np.linalg.norm((mean - batch["labels"]).numpy(), axis=-1)))
+
+
+__all__ = ["ImitationConfig", "ImitationTrainer", "teacher_agreement"]

@@ -1,0 +1,64 @@
+"""Imitation warm start (DAgger): the network learns the teacher, the schedule, exact resume."""
+
+import pytest
+import torch
+
+from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer, teacher_agreement
+from conav_drake.policy.ppo import PPOConfig, make_network_for
+from conav_drake.world.config import scenario_config, with_crowd_reacting
+from conav_drake.world.envs import CoNavVectorEnv
+
+from test_ppo_training import TINY
+
+
+def make_imitation(out_dir, total_steps, seed=0, **imitation):
+    torch.manual_seed(seed)
+    scenario = with_crowd_reacting(scenario_config("circle_crossing", humans=2), True)
+    config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, learning_rate=3e-3)
+    env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
+    network = make_network_for(env, "v1", TINY)
+    return ImitationTrainer(env, network, config, total_steps, out_dir, imitation=ImitationConfig(**imitation))
+
+
+def test_the_network_moves_towards_the_teacher(tmp_path):
+    trainer = make_imitation(tmp_path, total_steps=40 * 32, beta_decay_fraction=1.0)
+    before = teacher_agreement(trainer, trainer.collect_rollout())
+    trainer.train(progress=False)
+    after = teacher_agreement(trainer, trainer.collect_rollout())
+    assert after < 0.6 * before
+
+
+def test_beta_falls_linearly_then_stays(tmp_path):
+    trainer = make_imitation(tmp_path, total_steps=10 * 32, beta_start=1.0, beta_end=0.2, beta_decay_fraction=0.5)
+    schedule = []
+    for update in range(10):
+        trainer.update = update
+        schedule.append(trainer.beta)
+    assert schedule[0] == 1.0
+    assert schedule[5:] == [pytest.approx(0.2)] * 5
+    assert all(a > b for a, b in zip(schedule[:6], schedule[1:6]))
+
+
+def test_with_beta_one_the_rollout_executes_the_teacher(tmp_path):
+    trainer = make_imitation(tmp_path, total_steps=32, beta_start=1.0, beta_end=1.0)
+    batch = trainer.collect_rollout()
+    assert torch.equal(batch["actions"], batch["labels"])
+
+
+def test_resume_is_identical_to_an_uninterrupted_run(tmp_path):
+    straight = make_imitation(tmp_path / "a", total_steps=4 * 32)
+    straight.train(progress=False)
+    first = make_imitation(tmp_path / "b", total_steps=4 * 32)
+    first.train(progress=False, stop_after_updates=2)
+    resumed = make_imitation(tmp_path / "b", total_steps=4 * 32)
+    assert resumed.resume()
+    resumed.train(progress=False)
+    for (name, a), (_, b) in zip(straight.network.state_dict().items(), resumed.network.state_dict().items()):
+        assert torch.equal(a, b), name
+
+
+def test_bad_imitation_config():
+    with pytest.raises(ValueError, match="teacher: must be one of"):
+        ImitationConfig(teacher="oracle")
+    with pytest.raises(Exception, match="beta_decay_fraction"):
+        ImitationConfig(beta_decay_fraction=0.0)
