@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional, Literal
+from typing import Literal
 
 from conav_drake.config import ConfigError, check_positive, check_range, from_dict, load_yaml
 from conav_drake.platform import BASE_CIRCUMSCRIBED_RADIUS_M, CONTACT_DISTANCE_M, LIDAR_RANGE_MAX_M
@@ -258,7 +258,7 @@ class ScenarioConfig:
     placement_restarts: int = 50
     # Redraw layouts where the robot's disc, kept reward.static_distance_m + this margin from
     # every obstacle, cannot get from its start to its goal (None: keep every layout).
-    passage_margin_m: Optional[float] = 0.05
+    passage_margin_m: float | None = 0.05
 
     def __post_init__(self) -> None:
         check_range("humans", self.humans, 0, 500)

@@ -19,7 +19,6 @@ import numpy as np
 
 from conav_drake.config import ConfigError
 from conav_drake.world.config import ScenarioConfig
-from conav_drake.world.navigation import passable
 from conav_drake.world.geometry import (
     Edges,
     Polygons,
@@ -30,6 +29,7 @@ from conav_drake.world.geometry import (
     pack_polygons,
     regular_polygon_vertices,
 )
+from conav_drake.world.navigation import passable
 
 # Humans keep this much room from furniture and walls when placed (their goals too).
 _OBSTACLE_CLEARANCE_M = 0.1

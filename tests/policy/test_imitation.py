@@ -2,13 +2,12 @@
 
 import pytest
 import torch
+from test_ppo_training import TINY
 
 from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer, teacher_agreement
 from conav_drake.policy.ppo import PPOConfig, make_network_for
 from conav_drake.world.config import scenario_config, with_crowd_reacting
 from conav_drake.world.envs import CoNavVectorEnv
-
-from test_ppo_training import TINY
 
 
 def make_imitation(out_dir, total_steps, seed=0, **imitation):

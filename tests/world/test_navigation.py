@@ -7,7 +7,13 @@ import pytest
 
 from conav_drake.config import ConfigError
 from conav_drake.world.config import scenario_config
-from conav_drake.world.geometry import Polygons, box_vertices, distance_to_obstacles, edges_of, inside_polygons
+from conav_drake.world.geometry import (
+    Polygons,
+    box_vertices,
+    distance_to_obstacles,
+    edges_of,
+    inside_polygons,
+)
 from conav_drake.world.navigation import NavigationField, passable
 from conav_drake.world.world import CoNavWorld
 
