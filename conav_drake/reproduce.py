@@ -5,7 +5,10 @@ Table 2 (FOV 70 deg, hospital corridor with static obstacles): V2 at 5 and 10 hu
 baseline there is SOADRL (2-7 humans), which we quote but do not re-implement.
 
 Each measured cell is `episodes` episodes (500 by default, the paper used 50) with the coupled
-patient model and again with the paper's literal Eq. 7 model. Rates are fractions with Wilson 95%
+patient model and again with the paper's literal Eq. 7 model, and with humans that avoid the
+robot and patient ("reacts") and that do not ("ignores", DS-RNN's invisible robot). The paper
+does not say which it used; with a crowd that ignores a Ridgeback-sized robot even privileged
+planners collide in about half the episodes (docs/policy.md), so both are reported. Rates are fractions with Wilson 95%
 intervals (conav_drake.evaluate). The paper counts success as 100 - collisions - timeouts,
 ignoring contact loss (its V1 row at 5 humans sums to 118 %); we count contact loss as a failure,
 so our success excludes it.
@@ -40,6 +43,7 @@ CELLS = {
     2: [("v2", "hospital_corridor", h) for h in (5, 10)],
 }
 PATIENT_MODELS = ("coupled", "paper")
+CROWD_SETTINGS = {"reacts": True, "ignores": False}
 
 
 def paper_rows(table: int) -> list[dict]:
@@ -49,48 +53,61 @@ def paper_rows(table: int) -> list[dict]:
             continue
         rate = lambda v: None if v is None else v / 100.0  # noqa: E731
         rows.append({
-            "table": t, "model": model, "humans": humans, "patient_model": "paper_eq7", "episodes": 50,
+            "table": t, "model": model, "humans": humans, "patient_model": "paper_eq7", "crowd": "NA", "episodes": 50,
             "success": rate(success), "collision_dynamic": rate(dynamic), "collision_static": rate(static),
             "contact_loss": rate(contact), "timeout": rate(timeout), "nav_time_s": nav,
         })
     return rows
 
 
-def measure_cell(model: str, scenario_name: str, humans: int, patient_model: str, episodes: int, seed: int) -> dict:
+def measure_cell(
+    model: str, scenario_name: str, humans: int, patient_model: str, crowd: str, episodes: int, seed: int
+) -> dict:
     """One measured cell on the fast world; raises ConfigError if the model's checkpoint is missing."""
     from conav_drake.evaluate import run_episodes, summarize
     from conav_drake.policy.runner import load_any_policy, scenario_for_policy
-    from conav_drake.world.config import scenario_config
+    from conav_drake.world.config import scenario_config, with_crowd_reacting
     from conav_drake.world.world import CoNavWorld
 
     scenario = scenario_config(scenario_name, humans=humans)
     scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=patient_model))
+    scenario = with_crowd_reacting(scenario, CROWD_SETTINGS[crowd])
     world = CoNavWorld(scenario_for_policy(scenario, model), min(64, episodes), seed=seed)
     policy = load_any_policy(model, world)
     summary = summarize(run_episodes(world, policy, episodes))
     metrics = summary["metrics"]
-    row = {"model": model, "humans": humans, "patient_model": patient_model, "episodes": episodes}
+    row = {"model": model, "humans": humans, "patient_model": patient_model, "crowd": crowd, "episodes": episodes}
     row.update({key: metrics[key] for key in RATE_FIELDS})
     row["nav_time_s"] = metrics["nav_time_s"]
     row["ci95"] = {key: summary["ci95"][key] for key in RATE_FIELDS + ("nav_time_s",)}
     return row
 
 
-def reproduce(table: int, episodes: int = 500, seed: int = 0, models: tuple[str, ...] | None = None, progress: bool = True):
+def reproduce(
+    table: int,
+    episodes: int = 500,
+    seed: int = 0,
+    models: tuple[str, ...] | None = None,
+    progress: bool = True,
+    crowds: tuple[str, ...] = tuple(CROWD_SETTINGS),
+):
     """Measured rows for the table's cells, then the paper's rows. Returns (rows, skipped notes)."""
     from tqdm import tqdm
 
     if table not in CELLS:
         raise ConfigError(f"table: must be one of {sorted(CELLS)}, got {table!r}")
+    unknown = [c for c in crowds if c not in CROWD_SETTINGS]
+    if unknown:
+        raise ConfigError(f"crowd: must be among {list(CROWD_SETTINGS)}, got {unknown}")
     cells = [c for c in CELLS[table] if models is None or c[0] in models]
     rows, skipped = [], []
     missing = set()
-    work = [(c, p) for c in cells for p in PATIENT_MODELS]
-    for (model, scenario, humans), patient in tqdm(work, desc=f"table {table}", disable=not progress):
+    work = [(c, crowd, p) for c in cells for crowd in crowds for p in PATIENT_MODELS]
+    for (model, scenario, humans), crowd, patient in tqdm(work, desc=f"table {table}", disable=not progress):
         if model in missing:
             continue
         try:
-            row = measure_cell(model, scenario, humans, patient, episodes, seed)
+            row = measure_cell(model, scenario, humans, patient, crowd, episodes, seed)
         except ConfigError as error:
             if "no shipped" not in str(error):
                 raise
@@ -108,8 +125,11 @@ def _pct(value) -> str:
 
 
 def markdown_table(rows: list[dict]) -> str:
-    header = "| model | humans | patient | episodes | success % | dyn. collision % | static collision % | contact loss % | timeout % | nav time s |"
-    lines = [header, "|" + "---|" * 10]
+    header = (
+        "| model | humans | patient | crowd | episodes | success % | dyn. collision % | static collision % "
+        "| contact loss % | timeout % | nav time s |"
+    )
+    lines = [header, "|" + "---|" * 11]
     for r in rows:
         nav = r["nav_time_s"]
         nav_text = "NA" if nav is None or (isinstance(nav, float) and math.isnan(nav)) else f"{nav:.2f}"
@@ -119,7 +139,7 @@ def markdown_table(rows: list[dict]) -> str:
         else:
             success = _pct(r["success"])
         lines.append(
-            f"| {r['model']} | {r['humans']} | {r['patient_model']} | {r['episodes']} | {success} | "
+            f"| {r['model']} | {r['humans']} | {r['patient_model']} | {r['crowd']} | {r['episodes']} | {success} | "
             f"{_pct(r['collision_dynamic'])} | {_pct(r['collision_static'])} | {_pct(r['contact_loss'])} | "
             f"{_pct(r['timeout'])} | {nav_text} |"
         )

@@ -11,13 +11,16 @@ def add_parser(subparsers) -> None:
         "reproduce",
         help="measure the paper's Table 1 or 2 on the fast world, beside the paper's numbers",
         description="Evaluates the shipped policies (models/policies/) in each cell of the paper's "
-        "table with the coupled and the literal (Eq. 7) patient models; prints and writes markdown "
+        "table with the coupled and the literal (Eq. 7) patient models and a crowd that reacts to "
+        "the robot or ignores it; prints and writes markdown "
         "and JSON with 95%% intervals. Models without a shipped checkpoint are reported and skipped.",
     )
     parser.add_argument("--table", type=int, choices=(1, 2), required=True)
     parser.add_argument("--episodes", type=int, default=500, help="episodes per cell")
     parser.add_argument("--seed", type=int, default=1000, help="evaluation seed (training uses others)")
     parser.add_argument("--models", nargs="+", choices=("dsrnn", "v1", "v2"), help="only these models")
+    parser.add_argument("--crowd", nargs="+", choices=("reacts", "ignores"), default=["reacts", "ignores"],
+                        help="humans that avoid the robot and patient, that do not (DS-RNN), or both (default)")
     parser.add_argument("--markdown", type=Path, help="write the markdown table here")
     parser.add_argument("--json", type=Path, help="write {'rows': [...]} here")
     parser.set_defaults(func=run)
@@ -32,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     if args.episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
-    rows, skipped = reproduce(args.table, args.episodes, args.seed, tuple(args.models) if args.models else None)
+    models = tuple(args.models) if args.models else None
+    rows, skipped = reproduce(args.table, args.episodes, args.seed, models, crowds=tuple(args.crowd))
     table = markdown_table(rows)
     print(f"Table {args.table} (FOV 70 deg): ours ({args.episodes} episodes per cell) and the paper's (50)")
     print(table)
