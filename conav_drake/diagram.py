@@ -55,6 +55,7 @@ class CoNavDiagramConfig:
     scenario: str = "circle_crossing"  # a built-in scenario name or a scenario YAML file
     humans: Optional[int] = None  # overrides the scenario's human count
     patient_model: Optional[str] = None  # "coupled" or "paper": overrides the scenario's
+    crowd_reacts: Optional[bool] = None  # overrides the scenario's crowd.react_to_robot
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
     policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
     filter: bool = True  # the OSQP safety filter between the policy and the base
@@ -108,12 +109,14 @@ def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDia
 def episode_world(config: CoNavDiagramConfig):
     """The fast-world episode (B = 1) this config describes, reset with its seed."""
     from conav_drake.policy.runner import scenario_for_policy
-    from conav_drake.world.config import scenario_config
+    from conav_drake.world.config import scenario_config, with_crowd_reacting
     from conav_drake.world.world import CoNavWorld
 
     scenario = scenario_config(config.scenario, humans=config.humans)
     if config.patient_model is not None:
         scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=config.patient_model))
+    if config.crowd_reacts is not None:
+        scenario = with_crowd_reacting(scenario, config.crowd_reacts)
     world = CoNavWorld(scenario_for_policy(scenario, config.policy), 1, config.seed)
     world.reset(seed=config.seed)
     return world

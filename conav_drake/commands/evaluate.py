@@ -17,10 +17,12 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("evaluate", help="evaluate a policy over many episodes (paper Tables 1-2)")
     parser.add_argument("--engine", choices=ENGINES, default="fast", help="the fast batched world or the Drake diagram")
     parser.add_argument("--policy", required=True,
-                        help="straight, orca, patient_follow, a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
+                        help="straight, orca, patient_follow, guide, a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
     parser.add_argument("--scenario", required=True, help="circle_crossing, hospital_corridor or a scenario .yaml file")
     parser.add_argument("--humans", type=int, default=None, help="number of moving humans (overrides the scenario)")
     parser.add_argument("--patient", choices=("paper", "coupled"), default=None, help="patient model (overrides the scenario)")
+    parser.add_argument("--crowd-reacts", choices=("yes", "no"), default=None,
+                        help="whether humans avoid the robot and patient (overrides crowd.react_to_robot)")
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--batch", type=int, default=64, help="episodes simulated at once (fast engine)")
@@ -52,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         config = load_diagram_config(
             args.config, policy=args.policy, scenario=args.scenario, humans=args.humans, seed=args.seed,
             patient_model=args.patient, perception=args.perception,
+            crowd_reacts=None if args.crowd_reacts is None else args.crowd_reacts == "yes",
             filter=False if args.no_filter else None, stop=False if args.no_stop else None,
         )
         records, extra = run_drake_episodes(config, args.episodes, progress=True)
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         batch = 1
     else:
         from conav_drake.policy.runner import load_any_policy, scenario_for_policy
-        from conav_drake.world.config import scenario_config
+        from conav_drake.world.config import scenario_config, with_crowd_reacting
         from conav_drake.world.world import CoNavWorld
 
         if args.config or args.no_filter or args.no_stop or args.perception:
@@ -70,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario_config(args.scenario, humans=args.humans)
         if args.patient is not None:
             scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient))
+        if args.crowd_reacts is not None:
+            scenario = with_crowd_reacting(scenario, args.crowd_reacts == "yes")
         scenario = scenario_for_policy(scenario, args.policy)
         world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
         policy = load_any_policy(args.policy, world)

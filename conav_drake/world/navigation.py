@@ -1,9 +1,10 @@
 """A global planner for the static map: geodesic distance to the goal on a grid, per episode.
 
-ORCA is a local method: heading straight for a goal behind a bed, it stops in front of the bed
-(measured: 63 % timeouts in the hospital corridor). `NavigationField` gives the direction along
-the shortest path around the static obstacles instead, for the privileged teacher and any other
-scripted policy. One grid per episode over the bounding box of all obstacles (so every episode's
+ORCA is a local method: heading straight for a goal behind a concave obstacle (a U of furniture,
+a dead-end bay) it stops in front of it. `NavigationField` gives the direction along the
+shortest path around the static obstacles instead, for the privileged teacher and any other
+scripted policy; `passable` tells whether such a path exists at all (the corridor layouts that
+have none are redrawn, conav_drake.world.scenarios). One grid per episode over the bounding box of all obstacles (so every episode's
 grid has the same shape and queries are batched); a cell is free when its centre is at least
 `clearance_m` from every obstacle surface; Dijkstra over the 8-connected free cells from the goal
 gives each cell its path cost, where a step costs its length times (1 + `clearance_cost` x the

@@ -140,10 +140,9 @@ class GuidePolicy(OrcaPolicy):
     PatientFollowPolicy keeps contact but walks into people; OrcaPolicy avoids people but outruns
     the patient. Giving ORCA the patient-following command (capped at v_max) as its preferred
     velocity keeps both (measured in docs/policy.md). With static obstacles it heads along the
-    shortest path around them (NavigationField) rather than straight at the goal. It reads the
-    true patient, human and map states. The path keeps clear of the static obstacles, so ORCA only
-    avoids people: ORCA's obstacle constraints, with the disc padded by the reward's margin, stall
-    a robot that the path leads along a bed (measured: 25 % timeouts without any humans).
+    shortest path around them (NavigationField) rather than straight at the goal, so a concave
+    obstacle between it and the goal does not trap it; ORCA still keeps it off the obstacles.
+    It reads the true patient, human and map states.
     """
 
     avoids_map = True

@@ -1,0 +1,44 @@
+"""The privileged `guide` teacher: ORCA around the patient-following command, map-aware."""
+
+import json
+
+import numpy as np
+
+from conav_drake.cli import main
+from conav_drake.evaluate import run_episodes, summarize
+from conav_drake.world.config import scenario_config
+from conav_drake.world.policies import make_policy
+from conav_drake.world.world import CoNavWorld
+
+
+def rates(policy: str, scenario, episodes: int = 48) -> dict:
+    world = CoNavWorld(scenario, 16, seed=3)
+    return summarize(run_episodes(world, make_policy(policy, world), episodes))["metrics"]
+
+
+def test_guide_keeps_contact_like_patient_follow_and_avoids_people_like_orca():
+    scenario = scenario_config("circle_crossing", humans=10)
+    guide, follow, orca = (rates(name, scenario) for name in ("guide", "patient_follow", "orca"))
+    assert guide["collision_dynamic"] < follow["collision_dynamic"]
+    assert guide["contact_loss"] < orca["contact_loss"]
+    assert guide["success"] > max(follow["success"], orca["success"])
+
+
+def test_guide_passes_the_corridor_furniture_keeping_contact():
+    scenario = scenario_config("hospital_corridor", humans=0)
+    guide, orca = rates("guide", scenario, 32), rates("orca", scenario, 32)
+    assert guide["collision_static"] == 0.0
+    assert guide["success"] >= 0.6
+    assert guide["contact_loss"] < orca["contact_loss"]
+
+
+def test_evaluate_cli_crowd_reacts_override(tmp_path):
+    out = {}
+    for reacts in ("yes", "no"):
+        path = tmp_path / f"{reacts}.json"
+        assert main(["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--humans", "10",
+                     "--crowd-reacts", reacts, "--episodes", "32", "--seed", "2", "--json", str(path)]) == 0
+        out[reacts] = json.loads(path.read_text())["metrics"]
+    # Humans that step aside are run into less often by a robot that drives straight at its goal.
+    assert out["yes"]["collision_dynamic"] < out["no"]["collision_dynamic"]
+    assert np.isfinite(out["yes"]["success"])
