@@ -1,8 +1,10 @@
 """Copies a training run's policy into models/policies/ with its log and a provenance note.
 
-Usage: .venv/bin/python scripts/ship_policy.py MODEL RUN_DIR [STAGE0_DIR]
-Writes models/policies/MODEL.safetensors, MODEL_log.csv and MODEL.md (command, steps, wall time,
-machine, and the curriculum stage it started from, all read from the checkpoint's metadata).
+Usage: .venv/bin/python scripts/ship_policy.py MODEL RUN_DIR [CHECKPOINT]
+CHECKPOINT (default RUN_DIR/policy.safetensors) may be one of RUN_DIR/checkpoints/*.safetensors,
+the one an evaluation picked. Writes models/policies/MODEL.safetensors, MODEL_log.csv (the run's
+log up to that checkpoint) and MODEL.md (command, steps, wall time, machine, and the stage it
+started from, all read from the checkpoint's metadata).
 """
 
 from __future__ import annotations
@@ -20,13 +22,13 @@ DESTINATION = Path(__file__).resolve().parent.parent / "models" / "policies"
 
 def describe(training: dict) -> str:
     return (f"- command: `{training.get('command')}`\n- environment steps: {training.get('env_steps'):,}\n"
-            f"- PPO updates: {training.get('updates')}\n- wall time: {training.get('wall_time_s', 0) / 60:.1f} min\n"
+            f"- updates: {training.get('updates')}\n- wall time: {training.get('wall_time_s', 0) / 60:.1f} min\n"
             f"- machine: {training.get('machine')}\n")
 
 
-def main(model: str, run_dir: str) -> None:
+def main(model: str, run_dir: str, checkpoint: str | None = None) -> None:
     run = Path(run_dir)
-    checkpoint = run / "policy.safetensors"
+    checkpoint = Path(checkpoint) if checkpoint else run / "policy.safetensors"
     network, _ = load_policy(checkpoint)  # refuses a corrupt or foreign file
     metadata = read_metadata(checkpoint)
     training = metadata["training"]
@@ -35,19 +37,21 @@ def main(model: str, run_dir: str) -> None:
     shutil.copyfile(run / "log.csv", DESTINATION / f"{model}_log.csv")
     # Rows logged after the last checkpoint describe updates this file does not contain.
     PPOTrainer.truncate_log(DESTINATION / f"{model}_log.csv", int(training["updates"]))
-    note = [f"# `{model}.safetensors`\n", f"{network.config.variant} network, "
-            f"{parameter_breakdown(network)['total']:,} trainable parameters. Trained with `conav train`:\n",
-            describe(training)]
+    summary = (f"Shipped from `{checkpoint}`. {network.config.variant} network, "
+               f"{parameter_breakdown(network)['total']:,} trainable parameters. Trained with `conav train`:\n")
+    note = [f"# `{model}.safetensors`\n", summary, describe(training)]
     stage = training.get("initialised_from")
     if stage:
-        note += [f"\nInitialised from `{stage['path']}` (curriculum stage 0), which was trained with:\n",
+        imitation = stage.get("training", {}).get("imitation")
+        how = f"imitation of the `{imitation['teacher']}` teacher (DAgger)" if imitation else "an earlier stage"
+        note += [f"\nInitialised from `{stage['path']}` ({how}), which was trained with:\n",
                  describe(stage.get("training", {}))]
     note.append(f"\nTraining log: `{model}_log.csv` (one row per PPO update). Continue it with "
-                f"`scripts/train_curriculum.sh {model} 5`: it resumes from `models/training/` "
+                f"`scripts/train_curriculum.sh {model}`: it resumes from `models/training/` "
                 "(saved there by `scripts/save_training.sh`).\n")
     (DESTINATION / f"{model}.md").write_text("".join(note))
     print(f"shipped {model} from {run}")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:3])
+    main(*sys.argv[1:4])
