@@ -28,6 +28,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"),
                         help="override whether humans avoid the robot and patient (crowd.react_to_robot)")
+    parser.add_argument("--patient-velocity-noise", type=float, metavar="MPS",
+                        help="override the observed gait velocity's noise std (observation.patient_velocity_noise_mps)")
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
@@ -72,6 +74,9 @@ def training_scenario(args):
         scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient_model))
     if args.crowd_reacts:
         scenario = with_crowd_reacting(scenario, args.crowd_reacts == "yes")
+    if args.patient_velocity_noise is not None:
+        observation = dataclasses.replace(scenario.observation, patient_velocity_noise_mps=args.patient_velocity_noise)
+        scenario = dataclasses.replace(scenario, observation=observation)
     return scenario_for_policy(scenario, args.model)
 
 
