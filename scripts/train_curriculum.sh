@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Two-stage training of a co-navigation policy on circle crossing (5-17 humans that react to the robot):
 #   stage 1: imitation (DAgger) of the privileged `guide` teacher, IMITATION_STEPS steps;
-#   stage 2: PPO from those weights, STEPS steps, every checkpoint kept for evaluation-based selection.
+#   stage 2: PPO from those weights, STEPS steps, every checkpoint kept for evaluation-based selection;
+#            models that observe the patient see its gait velocity with the EKF's in-loop error
+#            (0.2 m/s, docs/diagram.md) rather than the offline 0.05 m/s.
 # Each stage resumes from its own checkpoint, so re-running this continues where it stopped. The
 # checkpoints live in runs/ (not committed); a session ends by copying them into models/training/
 # (committed, see scripts/save_training.sh), and a fresh checkout starts from those.
@@ -17,6 +19,7 @@ train=(.venv/bin/conav train --model "$MODEL" --scenario circle_crossing --human
 imitate=runs/${MODEL}_imitate
 ppo=runs/${MODEL}_ppo
 resume() { [ -f "$1/trainer_state.pt" ] && echo --resume || true; }
+noise=(); [ "$MODEL" != dsrnn ] && noise=(--patient-velocity-noise 0.2)
 for stage in "$imitate" "$ppo"; do
   saved=models/training/$(basename "$stage")
   if [ ! -d "$stage" ] && [ -d "$saved" ]; then mkdir -p runs && cp -r "$saved" "$stage"; fi
@@ -25,5 +28,5 @@ if [ ! -f "$imitate/done" ]; then
   "${train[@]}" --imitate guide --steps "$IMITATION_STEPS" --out "$imitate" $(resume "$imitate")
   touch "$imitate/done"
 fi
-"${train[@]}" --steps "$STEPS" --learning-rate 1e-4 --keep-checkpoints --out "$ppo" \
+"${train[@]}" --steps "$STEPS" --learning-rate 1e-4 --keep-checkpoints "${noise[@]}" --out "$ppo" \
   --init "$imitate/policy.safetensors" $(resume "$ppo")
