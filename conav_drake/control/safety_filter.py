@@ -46,8 +46,10 @@ Eight-sided polygons, eps 3e-3 with polishing (and a second pass to refine_eps w
 misses the active set) and no Ruiz scaling came out of measurements (docs/control.md).
 
 Both problems have fixed sparsity (fixed numbers of human, obstacle, contact and speed rows;
-unused rows get l = -inf) and every tick is an in-place `update` of q, l and the matrix
-values, warm-started from the previous tick's solution.
+unused rows get l = -inf) and every tick is an in-place update of q, l and the matrix
+values, warm-started from the previous tick's solution. The rows are built per tick in plain
+Python floats, not numpy: a tick has a few dozen 2-D rows, and numpy's ~1 us per call, paid on
+each small array operation, cost several times the solve (bench/control.py times the whole call).
 
 Outcomes: "pass" (u_policy already satisfies every hard row: returned unchanged, no solve),
 "optimal" (solved, hard rows satisfied within feasibility_tolerance), "relaxed" (solved, but the
@@ -61,16 +63,17 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import itertools
 import math
 import os
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import osqp
 import scipy.sparse as sparse
 
 from conav_drake.config import ConfigError, check_positive, check_range
-from conav_drake.control.geometry import closest_points_on_segments, regular_polygon_normals
+from conav_drake.control.geometry import regular_polygon_normals
 from conav_drake.control.state import CoNavBatch, CoNavState, check_velocity
 from conav_drake.platform import CONTACT_DISTANCE_M
 
@@ -104,7 +107,9 @@ _quiet_c_stdout = _QuietCStdout()
 
 
 # Push-out direction when a centre sits exactly on the robot's (any unit vector is a valid row).
-_DEGENERATE_NORMAL = np.array([1.0, 0.0])
+_DEGENERATE_NORMAL = (1.0, 0.0)
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_ALL = itertools.repeat(True)  # the mask of a list without one
 
 
 @dataclasses.dataclass
@@ -124,6 +129,9 @@ def speed_cap(max_speed_mps: float, limits: list[SpeedLimit], nearest_human_gap_
 
     `nearest_human_gap_m` may be a number or an array (one cap per entry).
     """
+    if isinstance(nearest_human_gap_m, (float, int)):  # plain floats: the filter asks every tick
+        return float(min([max_speed_mps] + [limit.max_speed_mps for limit in limits
+                                            if nearest_human_gap_m <= limit.within_m]))
     gap = np.asarray(nearest_human_gap_m, dtype=float)
     cap = np.full(gap.shape, float(max_speed_mps))
     for limit in limits:
@@ -262,13 +270,84 @@ class BatchConstraints:
         return np.maximum(0.0, np.max(self.b - np.einsum("bmi,bi->bm", self.a, u), axis=1))
 
 
+class _Episode(NamedTuple):
+    """One tick's inputs as plain Python floats and lists (field names as in CoNavBatch).
+
+    The rows are built with scalar math on these: for one tick's handful of 2-D rows that is
+    several times faster than numpy, whose ~1 us per call is paid on every small array operation.
+    Point arrays come transposed (_POINT_FIELDS: [x's, y's]; segments [[x0's, x1's], [y0's, y1's]]):
+    a few flat lists instead of one per point.
+    """
+
+    robot_position: list
+    robot_heading: float
+    robot_radius: float
+    human_positions: list
+    human_velocities: list
+    human_radii: list
+    human_mask: list
+    obstacle_points: list
+    point_mask: list | None  # None: all valid
+    obstacle_segments: list
+    segment_mask: list | None
+    patient_position: list
+    patient_known: bool
+    patient_velocity: list
+    handle_in_base: list
+
+    @staticmethod
+    def of_state(state: CoNavState) -> _Episode:
+        known = state.patient_position is not None
+        patient = state.patient_position.tolist() if known else [0.0, 0.0]  # as CoNavBatch pads it
+        return _Episode(
+            state.robot_position.tolist(), state.robot_heading, state.robot_radius,
+            state.human_positions.T.tolist(), state.human_velocities.T.tolist(), state.human_radii.tolist(),
+            state.human_mask.tolist(), state.obstacle_points.T.tolist(), None,
+            state.obstacle_segments.T.tolist(), None, patient, known, state.patient_velocity.tolist(),
+            state.handle_in_base.tolist(),
+        )
+
+    @staticmethod
+    def of_batch(batch: CoNavBatch):
+        """The batch's episodes in order, each converted when its turn comes: converting the whole
+        batch at once kept thousands of lists alive through the call, and the garbage collector,
+        promoting them, ran a full collection (~20 ms here) every ~50 batches."""
+        fields = [(getattr(batch, name), name in _POINT_FIELDS) for name in _Episode._fields]
+        for i in range(batch.size):
+            yield _Episode._make([(value[i].T if points else value[i]).tolist() for value, points in fields])
+
+
+_POINT_FIELDS = ("human_positions", "human_velocities", "obstacle_points", "obstacle_segments")
+
+
+def _closest_point(x: float, y: float, x0: float, y0: float, x1: float, y1: float) -> tuple[float, float]:
+    """geometry.closest_points_on_segments for one point and segment (x0, y0)-(x1, y1), in plain floats."""
+    dx, dy = x1 - x0, y1 - y0
+    length_sq = dx * dx + dy * dy
+    t = ((x - x0) * dx + (y - y0) * dy) / (length_sq if length_sq > 0 else 1.0)  # zero length: t = 0
+    t = min(max(t, 0.0), 1.0)
+    return x0 + t * dx, y0 + t * dy
+
+
+def _turned(base: np.ndarray, y: float, x: float) -> list:
+    """[x's, y's] of the vectors `base` turned by arctan2(y, x) with regular_polygon_normals' arithmetic
+    (numpy's arctan2, a 2x2 matmul), so the rows are bit for bit the ones numpy gave."""
+    angle = np.arctan2(y, x)
+    c, s = math.cos(angle), math.sin(angle)
+    return (base @ np.array([[c, s], [-s, c]])).T.tolist()
+
+
+def _violation(ax: list, ay: list, b: list, u0: float, u1: float) -> float:
+    """max(0, max_j b_j - a_j u) on the rows as float lists (BatchConstraints.violations' arithmetic)."""
+    return max(0.0, max([bj - (x * u0 + y * u1) for x, y, bj in zip(ax, ay, b)]))
+
+
 class SafetyFilter:
     """The two OSQP problems (hard, soft) for each of `batch_size` episodes, set up once.
 
     `filter(state, u_policy)` filters one tick (episode slot 0); `filter_batch(batch, u_policies)`
-    filters B ticks at once: the rows of all B problems are built with one set of numpy operations,
-    then each episode's OSQP pair is updated and solved, warm-started from that episode's previous
-    tick.
+    filters B ticks at once: each episode's rows are built, then its OSQP pair is updated and
+    solved, warm-started from that episode's previous tick.
     """
 
     def __init__(self, config: SafetyFilterConfig | None = None, batch_size: int = 1) -> None:
@@ -280,13 +359,15 @@ class SafetyFilter:
         self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
         self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
         self._num_rows = self._num_collision + c.contact_polygon_sides + c.speed_polygon_sides
-        m = self._num_rows
-        self._contact_rows = slice(self._num_collision, self._num_collision + c.contact_polygon_sides)
-        self._speed_rows = slice(self._num_collision + c.contact_polygon_sides, m)
+        self._speed_start = self._num_collision + c.contact_polygon_sides  # rows before it can be screened
+        # The rows a = -normal of both polygons with a vertex at angle 0; each tick turns them
+        # towards its vertex direction (negating before or after turning gives the same bits).
+        self._contact_base = -regular_polygon_normals(c.contact_polygon_sides, 0.0)
+        self._speed_base = -regular_polygon_normals(c.speed_polygon_sides, 0.0)
         self._slots = [self._setup() for _ in range(batch_size)]
 
     # --- problem structure ---------------------------------------------------------------------
-    def _setup(self) -> "_Slot":
+    def _setup(self) -> _Slot:
         """One episode's OSQP pair with fixed sparsity and placeholder values, set up once."""
         c = self.config
         nc, kc, m = self._num_collision, c.contact_polygon_sides, self._num_rows
@@ -305,210 +386,222 @@ class SafetyFilter:
         indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])])
         placeholder = np.ones(indptr[-1])
         A = sparse.csc_matrix((placeholder, np.concatenate(indices), indptr), shape=(m + ns, 2 + ns))
-        slot = _Slot(
-            q=np.concatenate([[0.0, 0.0], np.full(nc, c.collision_slack_weight), [c.contact_slack_weight]]),
-            lower=np.concatenate([np.full(m, -_INF), np.zeros(ns)]),
-            upper=np.full(m + ns, _INF),
-            hard_upper=np.full(m, _INF),
-            # The values of A in CSC order: [u_x column, u_y column, slack ones]; the hard problem's
-            # A values are the first 2m of them.
-            Ax=placeholder.copy(),
-            soft=osqp.OSQP(),
-            hard=osqp.OSQP(),
-        )
-        slot.soft.setup(P, slot.q, A, slot.lower, slot.upper, verbose=False, **dataclasses.asdict(c.osqp))
+        q = np.concatenate([[0.0, 0.0], np.full(nc, c.collision_slack_weight), [c.contact_slack_weight]])
+        lower = np.concatenate([np.full(m, -_INF), np.zeros(ns)])
+        upper = np.full(m + ns, _INF)
+        # The values of A in CSC order: [u_x column, u_y column, slack ones]; the hard problem's
+        # A values are the first 2m of them. The hard problem's q, l and A values are views of
+        # the soft problem's, so one tick writes each number once.
+        Ax = placeholder.copy()
+        soft, hard = osqp.OSQP(), osqp.OSQP()
+        soft.setup(P, q, A, lower, upper, verbose=False, **dataclasses.asdict(c.osqp))
         # The hard rows alone, without slacks (same row order), solved first. Solving the soft
         # problem alone is not enough: a sliver between near-opposite rows can need multipliers
         # above the slack weights, and the soft optimum then gives up a constraint that could be
         # kept (measured: 2 of 10,000 ticks).
         hard_A = sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2))
-        slot.hard.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
-                        slot.hard_upper, verbose=False, **dataclasses.asdict(c.osqp))
-        return slot
+        hard.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
+                   np.full(m, _INF), verbose=False, **dataclasses.asdict(c.osqp))
+        return _Slot(q=q, lower=lower, Ax=Ax, b=np.full(m, -_INF), soft=soft, hard=hard,
+                     speed_sides=c.speed_polygon_sides)
 
-    def _collision_rows(self, a, b, start, count, robot, radius, centres, velocities, clearances, valid) -> np.ndarray:
-        """Writes up to `count` rows per episode from `start` for the nearest valid discs.
+    def _collision_rows(self, ax, ay, b, count, x, y, radius, discs) -> float:
+        """Appends `count` rows (a u >= b) for the nearest `discs`; returns the nearest gap (inf if none).
 
-        centres (B, K, 2), velocities (B, K, 2) or None, clearances (B, K), valid (B, K).
-        Returns the nearest gap per episode (inf where none is valid).
+        discs: the valid (centre x, y, velocity x, y, clearance) tuples. The rows keep input order,
+        so a row keeps its human from tick to tick (OSQP warm-starts each row's dual from the
+        previous tick); rows beyond the discs are unused (a = 0, b = -inf).
         """
-        if count == 0 or centres.shape[1] == 0:
-            return np.full(len(robot), np.inf)
-        offsets = robot[:, None, :] - centres
-        distances = np.sqrt(np.sum(offsets * offsets, axis=-1))
-        gaps = np.where(valid, distances - radius[:, None] - clearances, np.inf)
-        nearest_gap = gaps.min(axis=1)
-        if gaps.shape[1] > count:
-            # The nearest `count`, kept in input order so a row keeps its human from tick to tick
-            # (OSQP warm-starts each row's dual from the previous tick).
-            keep = np.sort(np.argpartition(gaps, count - 1, axis=1)[:, :count], axis=1)
-            offsets = np.take_along_axis(offsets, keep[..., None], axis=1)
-            distances = np.take_along_axis(distances, keep, axis=1)
-            gaps = np.take_along_axis(gaps, keep, axis=1)
-            if velocities is not None:
-                velocities = np.take_along_axis(velocities, keep[..., None], axis=1)
-        # A centre on the robot's own gives no direction: any unit normal is a valid row.
-        degenerate = distances < 1e-9
-        if degenerate.any():
-            offsets = np.where(degenerate[..., None], _DEGENERATE_NORMAL, offsets)
-            distances = np.where(degenerate, 1.0, distances)
-        normals = offsets / distances[..., None]
-        used = np.isfinite(gaps)
-        bound = -self.config.collision_decay / self.config.dt_s * np.where(used, gaps, 0.0)
-        if velocities is not None:
-            bound = bound + np.sum(normals * velocities, axis=-1)
-        rows = slice(start, start + gaps.shape[1])
-        a[:, rows] = np.where(used[..., None], normals, 0.0)
-        b[:, rows] = np.where(used, bound, -_INF)
-        return nearest_gap
+        if count == 0:
+            return math.inf
+        gaps = [math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy)) - radius - clearance
+                for cx, cy, _, _, clearance in discs]
+        keep = range(len(discs))
+        if len(discs) > count:
+            keep = sorted(sorted(keep, key=gaps.__getitem__)[:count])
+        rate = -self.config.collision_decay / self.config.dt_s
+        for i in keep:
+            cx, cy, vx, vy, _ = discs[i]
+            dx, dy = x - cx, y - cy
+            distance = math.sqrt(dx * dx + dy * dy)
+            # A centre on the robot's own gives no direction: any unit normal is a valid row.
+            nx, ny = (dx / distance, dy / distance) if distance >= 1e-9 else _DEGENERATE_NORMAL
+            ax.append(nx), ay.append(ny), b.append(rate * gaps[i] + (nx * vx + ny * vy))
+        unused = count - len(keep)
+        ax += [0.0] * unused
+        ay += [0.0] * unused
+        b += [-_INF] * unused
+        return min(gaps, default=math.inf)
 
-    def batch_constraints(self, batch: CoNavBatch, u_policies: np.ndarray) -> BatchConstraints:
-        """The hard rows a u >= b of B ticks (module docstring gives their form)."""
+    def _rows(self, episode: _Episode, ux: float, uy: float) -> tuple[list, list, list, float]:
+        """The hard rows a u >= b of one tick (module docstring gives their form) as float lists
+        a_x, a_y, b in the row order of LinearConstraints, and the speed cap."""
         c = self.config
-        size = batch.size
-        a = np.zeros((size, self._num_rows, 2))
-        b = np.full((size, self._num_rows), -_INF)
-        robot, radius = batch.robot_position, batch.robot_radius
+        (robot, heading, radius, humans, human_velocities, human_radii, human_mask, points, point_mask,
+         segments, segment_mask, patient, patient_known, patient_velocity, handle_in_base) = episode
+        x, y = robot
+        ax, ay, b = [], [], []
         # Collision rows: the nearest humans, then the nearest obstacle points (velocity 0).
-        nearest_human = self._collision_rows(
-            a, b, 0, c.max_humans, robot, radius, batch.human_positions, batch.human_velocities,
-            batch.human_radii + c.human_margin_m, batch.human_mask,
-        )
-        obstacles = np.concatenate([batch.obstacle_points,
-                                    closest_points_on_segments(robot, batch.obstacle_segments)], axis=1)
-        obstacle_valid = np.concatenate([batch.point_mask, batch.segment_mask], axis=1)
-        self._collision_rows(a, b, c.max_humans, c.max_obstacles, robot, radius, obstacles, None,
-                             np.full(obstacle_valid.shape, c.obstacle_margin_m), obstacle_valid)
+        margin = c.human_margin_m
+        discs = [(cx, cy, vx, vy, r + margin)
+                 for cx, cy, vx, vy, r, ok in zip(*humans, *human_velocities, human_radii, human_mask) if ok]
+        nearest_human = self._collision_rows(ax, ay, b, c.max_humans, x, y, radius, discs)
+        margin = c.obstacle_margin_m
+        discs = [(px, py, 0.0, 0.0, margin) for px, py, ok in zip(*points, point_mask or _ALL) if ok]
+        (x0, x1), (y0, y1) = segments
+        discs += [(*_closest_point(x, y, *segment), 0.0, 0.0, margin)
+                  for *segment, ok in zip(x0, y0, x1, y1, segment_mask or _ALL) if ok]
+        self._collision_rows(ax, ay, b, c.max_obstacles, x, y, radius, discs)
 
         # Contact rows: the inscribed polygon of the CBF disc (in u) around v_p - d/dt, with a
         # vertex pointing from the disc's centre towards u_policy, where the projection onto the
         # disc lands when the contact row alone is active.
-        d = batch.handle_positions() - batch.patient_position
-        radius_c = c.contact_distance_m - c.contact_margin_m
-        rho = c.contact_decay * radius_c + (1.0 - c.contact_decay) * np.linalg.norm(d, axis=1)
-        centre = batch.patient_velocity - d / c.dt_s
-        towards = u_policies - centre
-        m = regular_polygon_normals(c.contact_polygon_sides, np.arctan2(towards[:, 1], towards[:, 0]))
-        a[:, self._contact_rows] = -m
-        contact_bound = (np.einsum("bki,bi->bk", m, d) - (rho * self._contact_shrink)[:, None]) / c.dt_s
-        contact_bound -= np.einsum("bki,bi->bk", m, batch.patient_velocity)
-        b[:, self._contact_rows] = np.where(batch.patient_known[:, None], contact_bound, -_INF)
+        cos_h, sin_h = math.cos(heading), math.sin(heading)
+        hx, hy = handle_in_base
+        px, py = patient
+        dx, dy = x + (cos_h * hx - sin_h * hy) - px, y + (sin_h * hx + cos_h * hy) - py
+        vx, vy = patient_velocity
+        dt = c.dt_s
+        rho = (c.contact_decay * (c.contact_distance_m - c.contact_margin_m)
+               + (1.0 - c.contact_decay) * math.sqrt(dx * dx + dy * dy))
+        contact_x, contact_y = _turned(self._contact_base, uy - (vy - dy / dt), ux - (vx - dx / dt))
+        ax += contact_x
+        ay += contact_y
+        if patient_known:  # (m.d - rho cos(pi/K_c)) / dt - m.v_p with the outward normal m = -a
+            shrunk = rho * self._contact_shrink
+            b += [(-(rx * dx + ry * dy) - shrunk) / dt + (rx * vx + ry * vy)
+                  for rx, ry in zip(contact_x, contact_y)]
+        else:
+            b += [-_INF] * c.contact_polygon_sides
 
         # Speed rows, a vertex along u_policy: a command that is only too fast is scaled back to
         # exactly v_cap. The gap the speed table uses has no safety margin in it.
         cap = speed_cap(c.max_speed_mps, c.speed_limits, nearest_human + c.human_margin_m)
-        a[:, self._speed_rows] = -regular_polygon_normals(
-            c.speed_polygon_sides, np.arctan2(u_policies[:, 1], u_policies[:, 0])
-        )
-        b[:, self._speed_rows] = -(cap * self._speed_shrink)[:, None]
-        return BatchConstraints(a, b, cap)
+        speed_x, speed_y = _turned(self._speed_base, uy, ux)
+        ax += speed_x
+        ay += speed_y
+        b += [-(cap * self._speed_shrink)] * c.speed_polygon_sides
+        return ax, ay, b, cap
+
+    def batch_constraints(self, batch: CoNavBatch, u_policies: np.ndarray) -> BatchConstraints:
+        """The hard rows a u >= b of B ticks (module docstring gives their form)."""
+        u_policies = np.asarray(u_policies, dtype=np.float64)
+        rows = [self._rows(e, *u) for e, u in zip(_Episode.of_batch(batch), u_policies.tolist())]
+        a = np.ascontiguousarray(np.array([(ax, ay) for ax, ay, _, _ in rows]).transpose(0, 2, 1))
+        return BatchConstraints(a, np.array([b for _, _, b, _ in rows]), np.array([cap for *_, cap in rows]))
 
     def constraints(self, state: CoNavState, u_policy) -> LinearConstraints:
         """The hard rows a u >= b of one tick."""
         u_policy = check_velocity("u_policy", u_policy)
-        rows = self.batch_constraints(CoNavBatch.stack([state]), u_policy[None])
-        return LinearConstraints(rows.a[0], rows.b[0], self._num_collision, self.config.contact_polygon_sides,
-                                 float(rows.speed_cap_mps[0]))
+        ax, ay, b, cap = self._rows(_Episode.of_state(state), *u_policy.tolist())
+        return LinearConstraints(np.stack([ax, ay], axis=1), np.array(b), self._num_collision,
+                                 self.config.contact_polygon_sides, cap)
 
     # --- ticks ---------------------------------------------------------------------------------
     def filter(self, state: CoNavState, u_policy) -> FilterResult:
         """The safe velocity for one tick (episode slot 0). Raises ValueError only for invalid u_policy."""
         u_policy = check_velocity("u_policy", u_policy)
-        return self.filter_batch(CoNavBatch.stack([state]), u_policy[None])[0]
+        return self._filter_slot(self._slots[0], _Episode.of_state(state), u_policy)
 
     def filter_batch(self, batch: CoNavBatch, u_policies) -> list[FilterResult]:
         """The safe velocities of B ticks, one per episode slot (B <= batch_size)."""
-        c = self.config
         u_policies = np.asarray(u_policies, dtype=np.float64)
         if u_policies.shape != (batch.size, 2) or not np.all(np.isfinite(u_policies)):
             raise ValueError(f"u_policy: must be finite with shape ({batch.size}, 2), got {u_policies!r}")
         if batch.size > self.batch_size:
             raise ValueError(f"batch: {batch.size} ticks for a filter of batch_size {self.batch_size}")
-        rows = self.batch_constraints(batch, u_policies)
-        violations = rows.violations(u_policies)
-        # Rows no u inside the speed disc can violate (b <= -cap |a|; the speed polygon lies in
-        # that disc) are dropped from OSQP's copy: exact, and fewer near-redundant rows let ADMM
-        # converge in fewer iterations. (The checks use the full rows.)
-        soft = slice(0, self._speed_rows.start)
-        norms = np.linalg.norm(rows.a[:, soft], axis=-1)
-        screened = rows.b.copy()
-        screened[:, soft] = np.where(rows.b[:, soft] <= -rows.speed_cap_mps[:, None] * norms, -_INF, rows.b[:, soft])
-        m = self._num_rows
-        results = []
-        for i in range(batch.size):
-            u_policy, cap = u_policies[i], float(rows.speed_cap_mps[i])
-            if violations[i] <= _PASS_TOLERANCE:
-                results.append(FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, cap, "not run", 0, 0.0))
-                continue
-            slot = self._slots[i]
-            slot.q[:2] = -2.0 * u_policy
-            slot.Ax[:m] = rows.a[i, :, 0]
-            slot.Ax[m: 2 * m] = rows.a[i, :, 1]
-            slot.lower[:m] = screened[i]
-            a_i, b_i = rows.a[i], rows.b[i]
+        return [self._filter_slot(slot, episode, u_policy)
+                for slot, episode, u_policy in zip(self._slots, _Episode.of_batch(batch), u_policies)]
 
-            def violation(u: np.ndarray) -> float:
-                return float(max(0.0, np.max(b_i - a_i @ u)))
+    def _filter_slot(self, slot: _Slot, episode: _Episode, u_policy: np.ndarray) -> FilterResult:
+        """One tick on one episode slot's OSQP pair: pass, hard stage, soft stage (module docstring)."""
+        c = self.config
+        ux, uy = u_policy.tolist()
+        ax, ay, b, cap = self._rows(episode, ux, uy)
+        # A u_policy faster than the cap misses the speed row next to its own direction by
+        # cos(pi/K_s) (|u| - cap): no pass then, and no need to scan the rows.
+        if math.sqrt(ux * ux + uy * uy) <= cap + 1e-8 and _violation(ax, ay, b, ux, uy) <= _PASS_TOLERANCE:
+            return FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, cap, "not run", 0, 0.0)
+        m, screenable = self._num_rows, self._speed_start
+        slot.q[0], slot.q[1] = -2.0 * ux, -2.0 * uy
+        slot.Ax[:m] = ax
+        slot.Ax[m: 2 * m] = ay
+        slot.b[:] = b
+        # Rows no u inside the speed disc can violate (b <= -cap |a|, and |a| = 1 for every used
+        # row; the speed polygon lies in that disc) are dropped from OSQP's copy: exact, and fewer
+        # near-redundant rows let ADMM converge in fewer iterations. (The checks use the full rows.)
+        slot.lower[:screenable] = [bj if bj > -cap else -_INF for bj in b[:screenable]]
+        slot.lower[screenable:m] = b[screenable]
 
-            # Stage 1: the hard rows alone. Feasible ticks end here, exactly on the hard optimum.
-            hard, solve_time, iterations = self._solve(
-                slot.hard, q=slot.q[:2], l=slot.lower[:m], u=slot.hard_upper, Ax=slot.Ax[: 2 * m]
-            )
-            if hard.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
-                u = np.array(hard.x)
-                if np.all(np.isfinite(u)) and violation(u) <= c.feasibility_tolerance:
-                    results.append(self._result(u, u_policy, "optimal", violation(u), cap, hard.info.status,
-                                                iterations, solve_time))
-                    continue
-            # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
-            # infeasibility certificate); the next tick starts that problem afresh instead.
-            slot.hard.warm_start(x=np.zeros(2), y=np.zeros(m))
-            # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
-            soft_result, soft_time, soft_iterations = self._solve(
-                slot.soft, q=slot.q, l=slot.lower, u=slot.upper, Ax=slot.Ax
-            )
-            solve_time += soft_time
-            iterations += soft_iterations
-            u = np.array(soft_result.x[:2]) if soft_result.x is not None else np.full(2, np.nan)
-            solved = soft_result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(u))
-            outcome = "relaxed" if solved and c.on_infeasible == "relax" else "brake"
-            if not solved:
-                slot.soft.warm_start(x=np.zeros(len(slot.q)), y=np.zeros(len(slot.lower)))
-            if outcome == "brake":
-                u = np.zeros(2)
-            else:
-                # The speed rows are hard, but OSQP meets them only to its tolerance: scale u back
-                # into the speed polygon (it contains 0, so the scaled command is inside).
-                reach = float(np.max(-a_i[self._speed_rows] @ u))
-                limit = -float(b_i[self._speed_rows][0])
-                if reach > limit:
-                    u = u * (limit / reach)
-            results.append(self._result(u, u_policy, outcome, violation(u), cap, soft_result.info.status,
-                                        iterations, solve_time))
-        return results
+        # Stage 1: the hard rows alone. Feasible ticks end here, exactly on the hard optimum.
+        u, status_val, status, solve_time, iterations = self._solve(
+            slot.hard, slot.hard_q, slot.hard_lower, slot.hard_Ax
+        )
+        if status_val == _SOLVED and math.isfinite(u[0]) and math.isfinite(u[1]):
+            violation = slot.violation(u)
+            if violation <= c.feasibility_tolerance:
+                return self._result(u, u_policy, "optimal", violation, cap, status, iterations, solve_time)
+        # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
+        # infeasibility certificate); the next tick starts that problem afresh instead.
+        slot.hard.warm_start(x=np.zeros(2), y=np.zeros(m))
+        # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
+        x, status_val, status, soft_time, soft_iterations = self._solve(
+            slot.soft, slot.q, slot.lower, slot.Ax
+        )
+        solve_time += soft_time
+        iterations += soft_iterations
+        u = x[:2].copy()
+        solved = status_val == _SOLVED and math.isfinite(u[0]) and math.isfinite(u[1])
+        outcome = "relaxed" if solved and c.on_infeasible == "relax" else "brake"
+        if not solved:
+            slot.soft.warm_start(x=np.zeros(len(slot.q)), y=np.zeros(len(slot.lower)))
+        if outcome == "brake":
+            u = np.zeros(2)
+        else:
+            # The speed rows are hard, but OSQP meets them only to its tolerance: scale u back
+            # into the speed polygon (it contains 0, so the scaled command is inside).
+            reach = -float((u @ slot.speed_a_t).min())
+            limit = -b[screenable]
+            if reach > limit:
+                u = u * (limit / reach)
+        return self._result(u, u_policy, outcome, slot.violation(u), cap, status, iterations, solve_time)
 
-    def _solve(self, solver, **data):
-        """update + solve; a second pass to refine_eps when polishing missed the active set."""
-        solver.update(**data)
+    def _solve(self, problem, q, l, Ax):
+        """update + solve; a second pass to refine_eps when polishing missed the active set.
+
+        Returns (x, status value, status string, OSQP's time, iterations). Each tick goes to the
+        extension's solver object under osqp.OSQP's Python wrapper (`OSQP._solver`): the wrapper
+        adds ~12 us per update + solve (clipped copies of l and u, a derivative cache, a namespace
+        of every info field), as much as a typical hard solve, and the vectors here are already
+        within OSQP's bounds. Setup, warm starts and settings go through the wrapper.
+        """
+        solver = problem._solver
+        solver.update_data_vec(q, l, None)
+        solver.update_data_mat(None, None, Ax, None)
         with _quiet_c_stdout:
-            result = solver.solve(raise_error=False)
-        info = result.info
+            solver.solve()
+        info = solver.info
+        status_val = info.status_val
         solve_time = info.update_time + info.solve_time + info.polish_time
         iterations = info.iter
         eps = self.config.refine_eps
-        if eps is not None and info.status_val == osqp.SolverStatus.OSQP_SOLVED and info.status_polish != 1:
-            solver.update_settings(eps_abs=eps, eps_rel=eps)
+        if eps is not None and status_val == _SOLVED and info.status_polish != 1:
+            problem.update_settings(eps_abs=eps, eps_rel=eps)
             with _quiet_c_stdout:
-                result = solver.solve(raise_error=False)
-            solver.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
-            solve_time += result.info.solve_time + result.info.polish_time
-            iterations += result.info.iter
-        return result, solve_time, iterations
+                solver.solve()
+            problem.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
+            info = solver.info
+            status_val = info.status_val
+            solve_time += info.solve_time + info.polish_time
+            iterations += info.iter
+        return solver.solution.x, status_val, info.status, solve_time, iterations  # x: a fresh copy
 
     def _result(self, u, u_policy, outcome, violation, cap, status, iterations, solve_time) -> FilterResult:
-        deviation = float(np.linalg.norm(u - u_policy))
-        return FilterResult(u, u_policy, deviation > self.config.intervention_tolerance_mps, deviation, outcome,
-                            violation, cap, status, iterations, solve_time)
+        offset = u - u_policy
+        deviation = math.sqrt(offset.dot(offset))  # np.linalg.norm's arithmetic, without its overhead
+        intervened = deviation > self.config.intervention_tolerance_mps
+        return FilterResult(u, u_policy, intervened, deviation, outcome, violation, cap, status, iterations,
+                            solve_time)
 
 
 @dataclasses.dataclass
@@ -517,8 +610,20 @@ class _Slot:
 
     q: np.ndarray
     lower: np.ndarray
-    upper: np.ndarray
-    hard_upper: np.ndarray
     Ax: np.ndarray
-    soft: object
-    hard: object
+    b: np.ndarray  # this tick's hard rows' b, unscreened (the checks use it)
+    soft: osqp.OSQP
+    hard: osqp.OSQP
+    speed_sides: dataclasses.InitVar[int]
+
+    def __post_init__(self, speed_sides: int) -> None:
+        m = len(self.b)
+        # Views: the hard problem's share of the soft problem's buffers, its rows' a as (2, m), and
+        # the speed rows' part of that.
+        self.hard_q, self.hard_lower, self.hard_Ax = self.q[:2], self.lower[:m], self.Ax[: 2 * m]
+        self.a_t = self.hard_Ax.reshape(2, m)
+        self.speed_a_t = self.a_t[:, m - speed_sides:]
+
+    def violation(self, u: np.ndarray) -> float:
+        """LinearConstraints.violation of u on this tick's rows, with the same arithmetic."""
+        return max(0.0, float((self.b - u @ self.a_t).max()))
