@@ -137,18 +137,19 @@ class Edges:
             getattr(self, f.name)[rows] = getattr(other, f.name)
 
 
+def _vertex(polygons: Polygons, offset: int) -> np.ndarray:
+    """(B, P, V, 2) the vertex `offset` places after each one, cyclically within its polygon."""
+    vertices, count = polygons.vertices, polygons.vertex_count
+    idx = (np.arange(vertices.shape[2]) + offset) % np.maximum(count, 1)[..., None]  # (B, P, V)
+    return np.take_along_axis(vertices, idx[..., None].repeat(2, axis=-1), axis=2)
+
+
 def edges_of(polygons: Polygons) -> Edges:
     """Directed edges of every polygon (RVO2's obstacle vertex list, without its kd-tree splits)."""
     vertices, count = polygons.vertices, polygons.vertex_count
     batch, num_polygons, width, _ = vertices.shape
     index = np.arange(width)
-    safe_count = np.maximum(count, 1)[..., None]  # (B, P, 1)
-
-    def vertex(offset: int) -> np.ndarray:
-        idx = (index + offset) % safe_count  # (B, P, V)
-        return np.take_along_axis(vertices, idx[..., None].repeat(2, axis=-1), axis=2)
-
-    previous, current, following, after = vertex(-1), vertex(0), vertex(1), vertex(2)
+    previous, current, following, after = (_vertex(polygons, offset) for offset in (-1, 0, 1, 2))
     # (index - 1) % count wraps correctly only for index < count; padded slots are masked anyway.
     mask = index < count[..., None]
     direction = normalized(following - current)
@@ -188,16 +189,18 @@ def point_segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarra
 
 def inside_polygons(points: np.ndarray, polygons: Polygons) -> np.ndarray:
     """(B, Q) bool: whether each of Q points per episode lies inside any closed polygon (>= 3 vertices)."""
-    edges = edges_of(polygons)
-    # Even-odd rule per polygon: count crossings of a ray towards +x.
+    # Even-odd rule per polygon: count crossings of a ray towards +x. Only the edges' ends are
+    # needed (edges_of's neighbour data would cost more than the test): each vertex to the next.
+    count = polygons.vertex_count
+    num_polygons, width = polygons.vertices.shape[1:3]
+    shape = (polygons.batch, 1, num_polygons * width, 2)
     p = points[:, :, None, :]  # (B, Q, 1, 2)
-    a, b = edges.start[:, None], edges.end[:, None]  # (B, 1, E, 2)
+    a, b = polygons.vertices.reshape(shape), _vertex(polygons, 1).reshape(shape)  # (B, 1, E, 2)
+    closed_edge = ((np.arange(width) < count[..., None]) & (count >= 3)[..., None]).reshape(polygons.batch, 1, -1)
     straddles = (a[..., 1] > p[..., 1]) != (b[..., 1] > p[..., 1])
     dy = np.where(b[..., 1] != a[..., 1], b[..., 1] - a[..., 1], 1.0)
     x_cross = a[..., 0] + (p[..., 1] - a[..., 1]) * (b[..., 0] - a[..., 0]) / dy
-    closed = np.repeat(polygons.vertex_count >= 3, polygons.vertices.shape[2], axis=1)
-    crossing = straddles & (p[..., 0] < x_cross) & (edges.mask & closed)[:, None, :]
-    num_polygons, width = polygons.vertices.shape[1:3]
+    crossing = straddles & (p[..., 0] < x_cross) & closed_edge
     per_polygon = crossing.reshape(crossing.shape[:2] + (num_polygons, width)).sum(axis=-1)
     return np.any(per_polygon % 2 == 1, axis=-1)
 

@@ -5,9 +5,13 @@ one of van den Berg, Guy, Lin and Manocha, "Reciprocal n-body collision avoidanc
 with RVO2's semantics step for step: neighbour selection, obstacle ORCA lines (nearest edge first,
 skipping edges already covered), agent ORCA lines, the 2D linear program and, where it is
 infeasible, the fallback that minimises the largest violation with obstacle lines kept hard.
-Agents are flattened into rows; the remaining Python loops run over line slots, never over
-agents or episodes. The 2D program is solved without RVO2's sequential pass (see
-`_linear_program2`); its result is the same unique optimum.
+Agents are flattened into rows, and the lines of all rows are stored slot-major, (L, R) arrays
+with the rows last: numpy's inner loops then run over the many rows, and reductions over the few
+line slots are elementwise minima (a row-major (R, L) layout makes both several times slower).
+The remaining Python loops run over line slots, never over agents or episodes. The 2D program is
+solved without RVO2's sequential pass (see `_linear_program2`), and its infeasible case, for rows
+without obstacle lines, without RVO2's sequential 3D pass (see `_minimax`); both give the same
+unique optimum.
 
 Differences from RVO2, measured in tests/world/test_orca.py against pyrvo (RVO2 2.0.3):
 float64 instead of float32, and no kd-tree, so obstacle edges are never split (RVO2 splits edges
@@ -16,6 +20,9 @@ that cross its tree's splitting lines, which can change which pieces are "alread
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +32,10 @@ from conav_drake.world.geometry import Edges, cross, normalized
 
 # RVO2's RVO_EPSILON: below it, two line directions count as parallel.
 EPSILON = 1e-5
+# Added to a value to take it out of a min (no velocity or 1D parameter comes near it).
+_FAR = 1e300
+# Slack (m/s) within which a minimax vertex counts as violating no line more than its level.
+_MINIMAX_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -47,186 +58,319 @@ class OrcaConfig:
 
 @dataclass
 class _Lines:
-    """ORCA half-planes per row: the permitted side is left of `direction` through `point`."""
+    """ORCA half-planes, slot-major (L, R): line l of row r runs through (px, py)[l, r] along the
+    unit (dx, dy)[l, r], and the permitted side is left of the direction.
 
-    point: np.ndarray  # (R, L, 2)
-    direction: np.ndarray  # (R, L, 2)
-    valid: np.ndarray  # (R, L)
+    An unused slot (valid False) has zero point and direction, so the programs need no mask: its
+    violation det(0, .) is 0 and, parallel to every line with a zero numerator, it never bounds
+    nor fails a 1D problem.
+    """
+
+    px: np.ndarray
+    py: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    valid: np.ndarray
+
+    @staticmethod
+    def masked(px, py, dx, dy, valid) -> _Lines:
+        """Lines with the unused slots zeroed, in place (the arrays are the caller's own)."""
+        unused = ~valid
+        for a in (px, py, dx, dy):
+            a[unused] = 0.0
+        return _Lines(px, py, dx, dy, valid)
+
+    @staticmethod
+    def concatenate(first: _Lines, second: _Lines) -> _Lines:
+        """first's slots, then second's."""
+        return _Lines(*(np.concatenate([getattr(first, f.name), getattr(second, f.name)]) for f in dataclasses.fields(_Lines)))
+
+    def columns(self, rows: np.ndarray) -> _Lines:
+        return _Lines(*(getattr(self, f.name).take(rows, axis=1) for f in dataclasses.fields(_Lines)))
+
+    def slots(self, part: slice) -> _Lines:
+        return _Lines(*(getattr(self, f.name)[part] for f in dataclasses.fields(_Lines)))
+
+    def offsets(self) -> np.ndarray:
+        """k = det(d, p) per slot: a line's violation det(d, p - v) at v is k - det(d, v)."""
+        return self.dx * self.py - self.dy * self.px
 
 
-def _violation(lines: _Lines, index: int, result: np.ndarray) -> np.ndarray:
-    """det(direction_i, point_i - result): > 0 where `result` is on the forbidden side of line i."""
-    return cross(lines.direction[:, index], lines.point[:, index] - result)
-
-
-def _initial_result(radius, opt_velocity, direction_opt: bool) -> np.ndarray:
+def _initial_result(radius, opt_x, opt_y, direction_opt: bool):
     """RVO2's starting point: opt * radius (direction) or opt clipped to the speed circle."""
     if direction_opt:
-        return opt_velocity * radius[:, None]
-    speed = np.linalg.norm(opt_velocity, axis=-1)
+        return opt_x * radius, opt_y * radius
+    speed = np.sqrt(opt_x * opt_x + opt_y * opt_y)
     scale = np.where(speed > radius, radius / np.where(speed > 0.0, speed, 1.0), 1.0)
-    return opt_velocity * scale[:, None]
+    return opt_x * scale, opt_y * scale
 
 
-def _linear_program2(lines: _Lines, radius, opt_velocity, direction_opt: bool):
-    """The optimum RVO2's linearProgram2 finds, without its sequential pass: (result, feasible).
+def _linear_program2(lines: _Lines, radius, opt_x, opt_y, direction_opt: bool):
+    """The optimum RVO2's linearProgram2 finds, without its sequential pass: (x, y, feasible).
 
     RVO2 adds the lines one by one, re-solving on a line whenever the current result violates it.
     Its result is the unique optimum of a convex problem (the closest point to opt_velocity, or
     the farthest along it, within the speed circle and all half-planes). That optimum is either
     RVO2's start point or lies on a line the start point violates, where it is the 1D optimum on
-    that line subject to every other line. Solving those 1D problems at once, as (R, violated, L)
+    that line subject to every other line. Solving those 1D problems at once, as (L, violated)
     array operations, and keeping the best feasible one gives the same velocity. `feasible` is
     False where the lines admit no velocity (RVO2's failure, handled by linearProgram3).
     """
-    px, py = lines.point[..., 0], lines.point[..., 1]
-    dx, dy = lines.direction[..., 0], lines.direction[..., 1]
-    start = _initial_result(radius, opt_velocity, direction_opt)
-    violated = lines.valid & (dx * (py - start[:, 1:2]) - dy * (px - start[:, 0:1]) > 0.0)
-    start_ok = ~violated.any(axis=1)
+    px, py, dx, dy = lines.px, lines.py, lines.dx, lines.dy
+    start_x, start_y = _initial_result(radius, opt_x, opt_y, direction_opt)
+    offset = lines.offsets()
+    violated = offset - (dx * start_y - dy * start_x) > 0.0
+    start_ok = ~violated.any(axis=0)
     if start_ok.all():
-        return start, start_ok
+        return start_x, start_y, start_ok
     # Only rows whose start point violates a line need the line candidates, and the optimum lies
     # on one of the lines the start violates (were it only on satisfied lines, the start, optimal
-    # without them, would be optimal with them). Candidates are the (row, violated line) pairs,
+    # without them, would be optimal with them). Candidates are the (violated line, row) pairs,
     # flat, so rows with few violated lines cost little.
-    pair_row, pair_line = np.nonzero(violated)
-    ci_x, ci_y = px[pair_row, pair_line], py[pair_row, pair_line]
-    di_x, di_y = dx[pair_row, pair_line], dy[pair_row, pair_line]
+    pair_line, pair_row = np.nonzero(violated)
+    ci_x, ci_y = px[pair_line, pair_row], py[pair_line, pair_row]
+    di_x, di_y = dx[pair_line, pair_row], dy[pair_line, pair_row]
     # 1D problem on each candidate line: the chord inside the speed circle ...
     dot = ci_x * di_x + ci_y * di_y
     discriminant = dot * dot + radius[pair_row] ** 2 - (ci_x * ci_x + ci_y * ci_y)
-    feasible = discriminant >= 0.0
     root = np.sqrt(np.maximum(discriminant, 0.0))
-    t_left, t_right = -dot - root, -dot + root
-    # ... cut by every other line j: det(d_i, d_j) t >= det(d_j, p_i - p_j) bounds t on one side
-    # (j = i is parallel with a zero numerator, so it never bounds nor fails).
-    b_x, b_y, r_x, r_y, valid_j = dx[pair_row], dy[pair_row], px[pair_row], py[pair_row], lines.valid[pair_row]
-    denominator = di_x[:, None] * b_y - di_y[:, None] * b_x  # (pairs, L)
-    numerator = b_x * (ci_y[:, None] - r_y) - b_y * (ci_x[:, None] - r_x)
+    # ... cut by every other line j: det(d_i, d_j) t <= det(d_j, p_i - p_j) = det(d_j, p_i) - k_j
+    # bounds t on one side (j = i cancels exactly, so it never bounds nor fails). These (L, pairs)
+    # arrays are the largest of the step: computed in place where that saves a temporary.
+    b_x, b_y, b_offset = dx.take(pair_row, axis=1), dy.take(pair_row, axis=1), offset.take(pair_row, axis=1)
+    denominator = di_x * b_y
+    denominator -= di_y * b_x
+    numerator = np.multiply(b_x, ci_y, out=b_x)
+    numerator -= np.multiply(b_y, ci_x, out=b_y)
+    numerator -= b_offset
     parallel = np.abs(denominator) <= EPSILON
-    feasible &= ~np.any(valid_j & parallel & (numerator < 0.0), axis=1)
-    t = numerator / np.where(parallel, 1.0, denominator)
-    t_right = np.minimum(t_right, np.where(valid_j & (denominator > EPSILON), t, np.inf).min(axis=1))
-    t_left = np.maximum(t_left, np.where(valid_j & (denominator < -EPSILON), t, -np.inf).max(axis=1))
-    feasible &= t_left <= t_right
-    ox, oy = opt_velocity[pair_row, 0], opt_velocity[pair_row, 1]
+    t = np.divide(numerator, np.where(parallel, 1.0, denominator), out=b_offset)
+    # Lines bounding t from the right (denominator > EPSILON) or the left; the others are pushed
+    # out of the min and max by _FAR, which is cheaper than np.where on these mixed masks.
+    t_right = np.minimum(-dot + root, (t + (denominator <= EPSILON) * _FAR).min(axis=0))
+    t_left = np.maximum(-dot - root, (t - (denominator >= -EPSILON) * _FAR).max(axis=0))
+    feasible = (discriminant >= 0.0) & (t_left <= t_right) & ~(parallel & (numerator < 0.0)).any(axis=0)
+    ox, oy = opt_x[pair_row], opt_y[pair_row]
     if direction_opt:
         t_best = np.where(ox * di_x + oy * di_y > 0.0, t_right, t_left)
     else:
         t_best = np.clip(di_x * (ox - ci_x) + di_y * (oy - ci_y), t_left, np.maximum(t_left, t_right))
     cx, cy = ci_x + t_best * di_x, ci_y + t_best * di_y
     score = -(cx * ox + cy * oy) if direction_opt else (cx - ox) ** 2 + (cy - oy) ** 2
-    # Best feasible candidate per row: sort the pairs by (row, score), take each row's first.
-    order = np.lexsort((np.where(feasible, score, np.inf), pair_row))
-    first = order[np.r_[True, pair_row[order][1:] != pair_row[order][:-1]]]
-    rows, chosen = pair_row[first], feasible[first]
-    result, ok = start.copy(), start_ok.copy()
-    result[rows[chosen]] = np.stack([cx[first], cy[first]], axis=-1)[chosen]
-    ok[rows] = chosen
-    return result, ok
+    # Best feasible candidate per row: the smallest score on the (L, R) grid of pairs, whose
+    # pairs are numbered in the grid's order (np.nonzero's).
+    grid = np.full(violated.shape, np.inf)
+    grid[pair_line, pair_row] = np.where(feasible, score, np.inf)
+    best = grid.argmin(axis=0)
+    columns = np.arange(len(best))
+    rows = np.flatnonzero(grid[best, columns] < np.inf)
+    pair = (np.cumsum(violated) - 1).reshape(violated.shape)[best[rows], rows]
+    # The start arrays are fresh (_initial_result): update them in place.
+    start_x[rows], start_y[rows] = cx[pair], cy[pair]
+    start_ok[rows] = True
+    return start_x, start_y, start_ok
 
 
-def _linear_program3(lines: _Lines, num_obstacle_slots: int, begin, radius, result):
-    """RVO2's linearProgram3: where the lines are infeasible, minimise the largest violation.
+def _linear_program3(lines: _Lines, num_obstacle_slots: int, radius, result_x, result_y):
+    """RVO2's linearProgram3 on rows whose lines are infeasible: minimise the largest violation.
 
-    Obstacle lines (slots < num_obstacle_slots) stay hard constraints, as in RVO2.
+    Obstacle lines (slots < num_obstacle_slots) stay hard constraints, as in RVO2. Sequential over
+    the slots; `_infeasible_velocities` leaves to it only what `_minimax` does not solve.
     """
-    rows = np.flatnonzero(begin < lines.point.shape[1])
-    sub = _Lines(lines.point[rows], lines.direction[rows], lines.valid[rows])
-    res, start, rad = result[rows].copy(), begin[rows], radius[rows]
-    distance = np.zeros(len(rows))
-    for i in range(int(start.min()), lines.point.shape[1]):
-        active = np.flatnonzero(sub.valid[:, i] & (i >= start) & (_violation(sub, i, res) > distance))
+    res_x, res_y = result_x.copy(), result_y.copy()
+    distance = np.zeros(len(radius))
+    for i in range(lines.px.shape[0]):
+        violation = lines.dx[i] * (lines.py[i] - res_y) - lines.dy[i] * (lines.px[i] - res_x)
+        active = np.flatnonzero(lines.valid[i] & (violation > distance))
         if len(active) == 0:
             continue
-        points, directions, valid = sub.point[active], sub.direction[active], sub.valid[active]
-        point_i, dir_i = points[:, i], directions[:, i]
+        sub = lines.columns(active)
+        pix, piy, dix, diy = sub.px[i], sub.py[i], sub.dx[i], sub.dy[i]
         # Projected lines: the obstacle lines, then the bisectors between line i and each agent line j < i.
-        dir_j, point_j = directions[:, num_obstacle_slots:i], points[:, num_obstacle_slots:i]
-        determinant = cross(dir_i[:, None], dir_j)
+        agent = sub.slots(slice(num_obstacle_slots, i))
+        determinant = dix * agent.dy - diy * agent.dx
         parallel = np.abs(determinant) <= EPSILON
-        same_way = parallel & (np.sum(dir_i[:, None] * dir_j, axis=-1) > 0.0)
-        along = cross(dir_j, point_i[:, None] - point_j) / np.where(parallel, 1.0, determinant)
-        crossing = point_i[:, None] + along[..., None] * dir_i[:, None]
-        projected_point = np.where(parallel[..., None], 0.5 * (point_i[:, None] + point_j), crossing)
-        projected = _Lines(
-            np.concatenate([points[:, :num_obstacle_slots], projected_point], axis=1),
-            np.concatenate([directions[:, :num_obstacle_slots], normalized(dir_j - dir_i[:, None])], axis=1),
-            np.concatenate([valid[:, :num_obstacle_slots], valid[:, num_obstacle_slots:i] & ~same_way], axis=1),
+        same_way = parallel & (dix * agent.dx + diy * agent.dy > 0.0)
+        along = (agent.dx * (piy - agent.py) - agent.dy * (pix - agent.px)) / np.where(parallel, 1.0, determinant)
+        bx, by = agent.dx - dix, agent.dy - diy
+        norm = np.sqrt(bx * bx + by * by)
+        norm = np.where(norm > 0.0, norm, 1.0)
+        projected = _Lines.masked(
+            np.where(parallel, 0.5 * (pix + agent.px), pix + along * dix),
+            np.where(parallel, 0.5 * (piy + agent.py), piy + along * diy),
+            bx / norm,
+            by / norm,
+            agent.valid & ~same_way,
         )
-        perpendicular = np.stack([-dir_i[:, 1], dir_i[:, 0]], axis=-1)
-        candidate, feasible = _linear_program2(projected, rad[active], perpendicular, direction_opt=True)
+        projected = _Lines.concatenate(sub.slots(slice(0, num_obstacle_slots)), projected)
+        cand_x, cand_y, feasible = _linear_program2(projected, radius[active], -diy, dix, direction_opt=True)
         # A failure here is floating-point noise (RVO2's comment): keep the previous result.
-        res[active[feasible]] = candidate[feasible]
-        distance[active] = cross(dir_i, point_i - res[active])
-    out = result.copy()
-    out[rows] = res
-    return out
+        res_x[active[feasible]], res_y[active[feasible]] = cand_x[feasible], cand_y[feasible]
+        distance[active] = dix * (piy - res_y[active]) - diy * (pix - res_x[active])
+    return res_x, res_y
 
 
-def _agent_lines(position, velocity, radius, neighbors, neighbor_valid, inv_time_horizon, dt) -> _Lines:
-    """ORCA half-planes induced by the selected neighbours (R, K) of each row.
+@functools.cache
+def _subsets(n: int, size: int) -> np.ndarray:
+    """(size, C(n, size)) slot indices of every `size`-subset of n slots."""
+    return np.array(list(itertools.combinations(range(n), size)), dtype=np.intp).reshape(-1, size).T
 
-    Written with separate x and y arrays: this runs on every agent pair, and numpy reductions
-    over a trailing axis of length 2 cost more than the arithmetic itself.
+
+def _minimax(lines: _Lines, radius):
+    """linearProgram3's velocities for rows whose agent lines admit none: (x, y, solved).
+
+    linearProgram3 converges to the v in the speed circle that minimises the largest violation
+    k_j - det(d_j, v) of the lines, k_j = det(d_j, p_j) (unique in general position). Without the
+    circle that is an LP, whose dual optimum is a triple of lines with directions surrounding the
+    origin (barycentric weights w_a = det(d_b, d_c), w_b, w_c of one sign); its value is the level
+    t = sum(w k) / sum(w) at which the three violations are equal, and the LP optimum is the
+    largest such level at its vertex. Where that vertex lies in the circle and no line exceeds t
+    there, it is the answer; where there is none or it lies beyond the circle, the optimum is on
+    the circle (`_minimax_on_circle`). A few array operations instead of RVO2's sequential pass
+    over the slots (tests/world/test_orca.py compares the two); `solved` is False only for
+    degenerate rows (a vertex in the circle that some line exceeds), left to `_linear_program3`.
     """
-    x, y = position[:, 0], position[:, 1]
-    vx, vy = velocity[:, 0], velocity[:, 1]
-    rx, ry = x[neighbors] - x[:, None], y[neighbors] - y[:, None]  # relative position (R, K)
-    ux, uy = vx[:, None] - vx[neighbors], vy[:, None] - vy[neighbors]  # relative velocity
+    dx, dy, offset = lines.dx, lines.dy, lines.offsets()
+    n, rows = dx.shape
+    columns = np.arange(rows)
+    x, y = np.full(rows, np.nan), np.full(rows, np.nan)
+    level = np.full(rows, -np.inf)
+    a, b, c = _subsets(n, 3)
+    if a.size:
+        pair_det = (dx[:, None] * dy[None] - dy[:, None] * dx[None]).reshape(n * n, rows)  # det(d_i, d_j)
+        w_a, w_b, w_c = pair_det[b * n + c], pair_det[c * n + a], pair_det[a * n + b]
+        total = w_a + w_b + w_c
+        surround = (np.minimum(np.minimum(w_a * total, w_b * total), w_c * total) >= 0.0) & (np.abs(total) > EPSILON)
+        levels = np.where(surround, (w_a * offset[a] + w_b * offset[b] + w_c * offset[c]) / np.where(surround, total, 1.0), -np.inf)
+        best = np.argmax(levels, axis=0)
+        level = levels[best, columns]
+        # The vertex from the best-conditioned two of the three lines: det(d, v) = k - level.
+        weights = np.stack([w_a[best, columns], w_b[best, columns], w_c[best, columns]])
+        which = np.argmax(np.abs(weights), axis=0)
+        triple = np.stack([a[best], b[best], c[best]])
+        first, second = triple[(which + 1) % 3, columns], triple[(which + 2) % 3, columns]
+        lifted = np.maximum(level, 0.0)  # rows without a positive level go to the circle anyway
+        r1, r2 = offset[first, columns] - lifted, offset[second, columns] - lifted
+        x1, y1, x2, y2 = dx[first, columns], dy[first, columns], dx[second, columns], dy[second, columns]
+        det = weights[which, columns]  # det(d_first, d_second)
+        safe = np.where(det != 0.0, det, 1.0)
+        x, y = (r1 * x2 - r2 * x1) / safe, (r1 * y2 - r2 * y1) / safe
+    inside = (level > 0.0) & (x * x + y * y <= radius * radius)
+    worst = (offset - (dx * y - dy * x)).max(axis=0, initial=-np.inf)
+    solved = inside & (worst <= level + _MINIMAX_TOLERANCE)
+    # Not inside (no surrounding triple, or its vertex beyond the circle): the optimum is on the circle.
+    outside = np.flatnonzero(~inside)
+    if len(outside):
+        x[outside], y[outside] = _minimax_on_circle(lines.columns(outside), radius[outside])
+        solved[outside] = True
+    return x, y, solved
+
+
+def _minimax_on_circle(lines: _Lines, radius):
+    """The point of the speed circle with the smallest largest violation: (x, y).
+
+    There the optimum is the minimum of one line's violation (radius * perp(d_a)) or one of the two
+    points where two lines' violations are equal; every candidate is scored by its largest
+    violation.
+    """
+    dx, dy, offset = lines.dx, lines.dy, lines.offsets()
+    n = dx.shape[0]
+    a, b = _subsets(n, 2)
+    # Equal violations of a and b: w . v = h with w = perp(d_a) - perp(d_b), h = k_a - k_b.
+    wx, wy, h = dy[b] - dy[a], dx[a] - dx[b], offset[a] - offset[b]
+    w_sq = wx * wx + wy * wy
+    reach_sq = radius * radius * w_sq - h * h
+    meets = (w_sq > EPSILON) & (reach_sq >= 0.0)
+    half = np.sqrt(np.maximum(reach_sq, 0.0))
+    inv = 1.0 / np.where(meets, w_sq, 1.0)
+    x = np.concatenate([-radius * dy, (h * wx - half * wy) * inv, (h * wx + half * wy) * inv])
+    y = np.concatenate([radius * dx, (h * wy + half * wx) * inv, (h * wy - half * wx) * inv])
+    ok = np.concatenate([np.ones_like(dx, dtype=bool), meets, meets])
+    worst = (offset[:, None] - (dx[:, None] * y - dy[:, None] * x)).max(axis=0)  # (candidates, rows)
+    best = np.argmin(np.where(ok, worst, np.inf), axis=0)
+    columns = np.arange(dx.shape[1])
+    return x[best, columns], y[best, columns]
+
+
+def _infeasible_velocities(lines: _Lines, num_obstacle_slots: int, radius, result_x, result_y):
+    """linearProgram3's velocities for rows whose lines admit none (all rows given are such)."""
+    x, y = result_x.copy(), result_y.copy()
+    free = ~lines.valid[:num_obstacle_slots].any(axis=0)
+    rest = np.flatnonzero(~free)
+    if free.any():
+        rows = np.flatnonzero(free)
+        agent = lines.slots(slice(num_obstacle_slots, None))
+        fx, fy, solved = _minimax(agent if len(rows) == len(radius) else agent.columns(rows), radius[rows])
+        x[rows[solved]], y[rows[solved]] = fx[solved], fy[solved]
+        rest = np.union1d(rest, rows[~solved])
+    if len(rest):
+        x[rest], y[rest] = _linear_program3(lines.columns(rest), num_obstacle_slots, radius[rest], result_x[rest], result_y[rest])
+    return x, y
+
+
+def _agent_lines(x, y, vx, vy, radius, neighbors, neighbor_valid, inv_time_horizon, dt) -> _Lines:
+    """ORCA half-planes induced by the selected neighbours (K, R) of each row.
+
+    Most pairs project on the cut-off circle (with DS-RNN's 5 s horizon, four in five): that case
+    is computed for all pairs, and the legs and collisions, on the flat indices where they apply.
+    """
+    rx, ry = x[neighbors] - x, y[neighbors] - y  # relative position (K, R)
+    ux, uy = vx - vx[neighbors], vy - vy[neighbors]  # relative velocity
     dist_sq = rx * rx + ry * ry
-    r = radius[:, None] + radius[neighbors]
+    r = radius + radius[neighbors]
     r_sq = r * r
-    # No collision: project on the cut-off circle or on a leg of the truncated cone.
+    # No collision: project on the cut-off circle ...
     wx, wy = ux - inv_time_horizon * rx, uy - inv_time_horizon * ry
     w_sq = wx * wx + wy * wy
     dot = wx * rx + wy * ry
-    on_cutoff = (dot < 0.0) & (dot * dot > r_sq * w_sq)
     w_len = np.sqrt(w_sq)
     safe_w = np.where(w_len > 0.0, w_len, 1.0)
     cut_x, cut_y = wx / safe_w, wy / safe_w  # unit w
     cut_scale = r * inv_time_horizon - w_len
-    leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0))
-    inv_d = 1.0 / np.where(dist_sq > 0.0, dist_sq, 1.0)
-    left = rx * wy - ry * wx > 0.0
-    leg_x = np.where(left, rx * leg - ry * r, -(rx * leg + ry * r)) * inv_d
-    leg_y = np.where(left, rx * r + ry * leg, -(-rx * r + ry * leg)) * inv_d
-    leg_dot = ux * leg_x + uy * leg_y
-    # Collision now: project on the cut-off circle of one time step.
-    nx, ny = ux - rx / dt, uy - ry / dt
-    n_len = np.sqrt(nx * nx + ny * ny)
-    safe_n = np.where(n_len > 0.0, n_len, 1.0)
-    now_x, now_y = nx / safe_n, ny / safe_n
-    now_scale = r / dt - n_len
-    colliding = dist_sq <= r_sq
     # Line direction and u (the smallest change of relative velocity out of the obstacle).
-    dir_x = np.where(colliding, now_y, np.where(on_cutoff, cut_y, leg_x))
-    dir_y = np.where(colliding, -now_x, np.where(on_cutoff, -cut_x, leg_y))
-    u_x = np.where(colliding, now_scale * now_x, np.where(on_cutoff, cut_scale * cut_x, leg_dot * leg_x - ux))
-    u_y = np.where(colliding, now_scale * now_y, np.where(on_cutoff, cut_scale * cut_y, leg_dot * leg_y - uy))
-    point = np.stack([vx[:, None] + 0.5 * u_x, vy[:, None] + 0.5 * u_y], axis=-1)
-    return _Lines(point, np.stack([dir_x, dir_y], axis=-1), neighbor_valid)
+    dir_x, dir_y = cut_y, -cut_x
+    u_x, u_y = cut_scale * cut_x, cut_scale * cut_y
+    # ... or on a leg of the truncated cone.
+    on_leg = np.flatnonzero((dot >= 0.0) | (dot * dot <= r_sq * w_sq))
+    if len(on_leg):
+        lx, ly, lux, luy, lwx, lwy, ld, lr = (a.take(on_leg) for a in (rx, ry, ux, uy, wx, wy, dist_sq, r))
+        leg = np.sqrt(np.maximum(ld - lr * lr, 0.0))
+        inv_d = 1.0 / np.where(ld > 0.0, ld, 1.0)
+        side = np.where(lx * lwy - ly * lwx > 0.0, 1.0, -1.0)  # left leg or right leg
+        leg_x, leg_y = (side * lx * leg - ly * lr) * inv_d, (lx * lr + side * ly * leg) * inv_d
+        leg_dot = lux * leg_x + luy * leg_y
+        for a, value in zip((dir_x, dir_y, u_x, u_y), (leg_x, leg_y, leg_dot * leg_x - lux, leg_dot * leg_y - luy)):
+            np.put(a, on_leg, value)
+    # Collision now: project on the cut-off circle of one time step.
+    colliding = np.flatnonzero(dist_sq <= r_sq)
+    if len(colliding):
+        cx, cy, cux, cuy, cr = (a.take(colliding) for a in (rx, ry, ux, uy, r))
+        nx, ny = cux - cx / dt, cuy - cy / dt
+        n_len = np.sqrt(nx * nx + ny * ny)
+        safe_n = np.where(n_len > 0.0, n_len, 1.0)
+        now_x, now_y = nx / safe_n, ny / safe_n
+        now_scale = cr / dt - n_len
+        for a, value in zip((dir_x, dir_y, u_x, u_y), (now_y, -now_x, now_scale * now_x, now_scale * now_y)):
+            np.put(a, colliding, value)
+    # point = v + u / 2, in place.
+    u_x *= 0.5
+    u_y *= 0.5
+    return _Lines.masked(np.add(u_x, vx, out=u_x), np.add(u_y, vy, out=u_y), dir_x, dir_y, neighbor_valid)
 
 
 def _perp_left(v):
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
 
 
-def _obstacle_line(pos, vel, radius, inv_tho, e: dict, previous: _Lines):
-    """RVO2's obstacle ORCA line for one edge per row: (added, point, direction)."""
+def _obstacle_line(pos, vel, radius, inv_tho, e: dict):
+    """RVO2's obstacle ORCA line for one edge per row: (added, point, direction).
+
+    `added` before RVO2's "already covered" test, which `_obstacle_lines` applies.
+    """
     p1, p2 = e["start"], e["end"]
     convex1, convex2 = e["start_convex"], e["end_convex"]
     dir1, dir_prev, dir2 = e["direction"], e["previous_direction"], e["next_direction"]
     rel1, rel2 = p1 - pos, p2 - pos
-    # Already covered by an earlier obstacle line: both cut-off vertices beyond it.
-    if previous.point.shape[1]:
-        r_th = (inv_tho * radius)[:, None]
-        c1 = cross(inv_tho * rel1[:, None] - previous.point, previous.direction) - r_th >= -EPSILON
-        c2 = cross(inv_tho * rel2[:, None] - previous.point, previous.direction) - r_th >= -EPSILON
-        covered = np.any(previous.valid & c1 & c2, axis=1)
-    else:
-        covered = np.zeros(len(pos), dtype=bool)
     dist_sq1, dist_sq2 = np.sum(rel1 * rel1, -1), np.sum(rel2 * rel2, -1)
     radius_sq = radius * radius
     obstacle_vector = p2 - p1
@@ -311,44 +455,100 @@ def _obstacle_line(pos, vel, radius, inv_tho, e: dict, previous: _Lines):
     on_circle = on_left_circle | on_right_circle
     direction = np.where(collided[:, None], collision_direction, np.where(on_circle[:, None], circle_dir, leg_dir))
     point = np.where(collided[:, None], zero, np.where(on_circle[:, None], circle_point, leg_point))
-    added = ~covered & np.where(collided, collision_added, ~skip & (on_circle | leg_added))
+    added = np.where(collided, collision_added, ~skip & (on_circle | leg_added))
     return added, point, direction
 
 
-def _obstacle_lines(position, velocity, radius, max_speed, episode, edges: Edges, time_horizon_obst: float) -> _Lines:
-    """Obstacle ORCA lines per row, nearest edge first, as RVO2 (agent right of the edge, in range)."""
-    rows = len(position)
-    if edges.count == 0:
-        return _Lines(np.zeros((rows, 0, 2)), np.zeros((rows, 0, 2)), np.zeros((rows, 0), dtype=bool))
-    start, end = edges.start[episode], edges.end[episode]  # (R, E, 2)
-    rel = position[:, None] - start
-    edge = end - start
-    length_sq = np.sum(edge * edge, -1)
-    r = np.sum(rel * edge, -1) / np.where(length_sq > 0.0, length_sq, 1.0)
-    closest = start + np.clip(r, 0.0, 1.0)[..., None] * edge
-    dist_sq = np.sum((position[:, None] - closest) ** 2, -1)
-    agent_right_of_line = cross(start - position[:, None], end - start) < 0.0  # RVO2's leftOf < 0
+def _obstacle_lines(position, velocity, radius, max_speed, edges: Edges, time_horizon_obst: float) -> _Lines:
+    """Obstacle ORCA lines per row, nearest edge first, as RVO2 (agent right of the edge, in range).
+
+    position, velocity: (B, A, 2); radius, max_speed: (R,) with R = B * A.
+    """
+    batch, agents, _ = position.shape
+    rows = batch * agents
+    # Agents (B, A, 1) against their episode's edges (B, 1, E), component-wise (the same
+    # arithmetic as on (..., 2) vectors, without reductions over a trailing axis of 2).
+    x, y = position[..., 0][..., None], position[..., 1][..., None]
+    start_x, start_y = edges.start[:, None, :, 0], edges.start[:, None, :, 1]
+    edge_x, edge_y = edges.end[:, None, :, 0] - start_x, edges.end[:, None, :, 1] - start_y
+    length_sq = edge_x * edge_x + edge_y * edge_y
+    r = ((x - start_x) * edge_x + (y - start_y) * edge_y) / np.where(length_sq > 0.0, length_sq, 1.0)
+    along = np.clip(r, 0.0, 1.0)
+    gap_x, gap_y = x - (start_x + along * edge_x), y - (start_y + along * edge_y)
+    dist_sq = (gap_x * gap_x + gap_y * gap_y).reshape(rows, -1)
+    agent_right_of_line = ((start_x - x) * edge_y - (start_y - y) * edge_x < 0.0).reshape(rows, -1)  # RVO2's leftOf < 0
     obstacle_range = time_horizon_obst * max_speed + radius
+    episode = np.repeat(np.arange(batch), agents)
     candidate = edges.mask[episode] & agent_right_of_line & (dist_sq < (obstacle_range**2)[:, None])
     count = int(candidate.sum(axis=1).max(initial=0))
     order = np.argsort(np.where(candidate, dist_sq, np.inf), axis=1, kind="stable")[:, :count]
     inv_tho = 1.0 / time_horizon_obst
     fields = ("start", "end", "direction", "previous_direction", "next_direction", "start_convex", "end_convex")
-    gathered = {}
-    for name in fields:
-        values = getattr(edges, name)[episode]
-        idx = order if values.ndim == 2 else order[..., None].repeat(2, axis=-1)
-        gathered[name] = np.take_along_axis(values, idx, axis=1)
+    # Gather only the selected edges: flat indices into the (B * E) edges.
+    selected = order + (episode * edges.count)[:, None]
+    gathered = {name: getattr(edges, name).reshape((-1,) + getattr(edges, name).shape[2:])[selected] for name in fields}
     in_range = np.take_along_axis(candidate, order, axis=1)
-    lines = _Lines(np.zeros((rows, count, 2)), np.zeros((rows, count, 2)), np.zeros((rows, count), dtype=bool))
+    flat_position, flat_velocity = position.reshape(rows, 2), velocity.reshape(rows, 2)
+    # Every (row, in-range edge) line at once: only RVO2's "already covered" test depends on the
+    # nearer edges' lines.
+    pair_row, pair_slot = np.nonzero(in_range)
+    e = {name: gathered[name][pair_row, pair_slot] for name in fields}
+    added, line_point, line_direction = _obstacle_line(flat_position[pair_row], flat_velocity[pair_row], radius[pair_row], inv_tho, e)
+    point, direction = np.zeros((rows, count, 2)), np.zeros((rows, count, 2))
+    point[pair_row, pair_slot], direction[pair_row, pair_slot] = line_point, line_direction
+    candidate_line = np.zeros((rows, count), dtype=bool)
+    candidate_line[pair_row, pair_slot] = added
+    # Already covered by a nearer edge's line: both cut-off vertices beyond it. Sequential over
+    # the slots, as whether a line counts depends on the nearer ones that count.
+    cutoff1 = inv_tho * (gathered["start"] - flat_position[:, None])
+    cutoff2 = inv_tho * (gathered["end"] - flat_position[:, None])
+    r_th = inv_tho * radius
+    valid = np.zeros((rows, count), dtype=bool)
     for k in range(count):
-        # Only the rows that still have a k-th edge in range (nearer agents have more).
-        r = np.flatnonzero(in_range[:, k])
-        e = {name: gathered[name][r, k] for name in fields}
-        previous = _Lines(lines.point[r, :k], lines.direction[r, :k], lines.valid[r, :k])
-        added, point, direction = _obstacle_line(position[r], velocity[r], radius[r], inv_tho, e, previous)
-        lines.point[r, k], lines.direction[r, k], lines.valid[r, k] = point, direction, added
-    return lines
+        r = np.flatnonzero(candidate_line[:, k])
+        if k and len(r):
+            previous_point, previous_direction = point[r, :k], direction[r, :k]
+            c1 = cross(cutoff1[r, k][:, None] - previous_point, previous_direction) - r_th[r, None] >= -EPSILON
+            c2 = cross(cutoff2[r, k][:, None] - previous_point, previous_direction) - r_th[r, None] >= -EPSILON
+            r = r[~np.any(valid[r, :k] & c1 & c2, axis=1)]
+        valid[r, k] = True
+    return _Lines.masked(point[..., 0].T, point[..., 1].T, direction[..., 0].T, direction[..., 1].T, valid.T)
+
+
+@functools.cache
+def _every_other(batch: int, agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """(K, R) row indices of every other agent of the same episode (K = agents - 1) and their flat
+    indices in an (R, agents) array; cached, as they depend only on the shape."""
+    others = np.arange(agents - 1) + (np.arange(agents - 1) >= np.arange(agents)[:, None])  # others[i] skips i
+    order = np.tile(others, (batch, 1))
+    rows = np.arange(batch * agents)[:, None]
+    neighbors, flat = np.ascontiguousarray((order + rows // agents * agents).T), np.ascontiguousarray((order + rows * agents).T)
+    neighbors.flags.writeable = flat.flags.writeable = False
+    return neighbors, flat
+
+
+def _neighbors(position, sees, config: OrcaConfig):
+    """(K, R) row indices of each row's neighbours and whether each counts.
+
+    The max_neighbors closest seen agents strictly within neighbor_dist. Their order does not
+    matter: both programs have a unique optimum, whatever the order of the lines.
+    """
+    batch, agents, _ = position.shape
+    rows = batch * agents
+    x, y = position[..., 0], position[..., 1]
+    gap_x, gap_y = x[:, None] - x[:, :, None], y[:, None] - y[:, :, None]
+    dist_sq = gap_x * gap_x + gap_y * gap_y
+    candidate = sees & (dist_sq < config.neighbor_dist**2)
+    k = min(config.max_neighbors, agents - 1)  # an agent never neighbours itself
+    if k == agents - 1:
+        # Every other agent: no selection needed.
+        neighbors, flat = _every_other(batch, agents)
+        return neighbors, candidate.reshape(-1)[flat]
+    keyed = np.where(candidate, dist_sq, np.inf).reshape(rows, agents)
+    order = np.argpartition(keyed, k - 1, axis=1)[:, :k] if k > 0 else np.zeros((rows, 0), dtype=np.intp)
+    valid = np.take_along_axis(candidate.reshape(rows, agents), order, axis=1)
+    neighbors = order + (np.arange(rows) // agents * agents)[:, None]
+    return np.ascontiguousarray(neighbors.T), np.ascontiguousarray(valid.T)
 
 
 def orca_velocities(
@@ -373,38 +573,26 @@ def orca_velocities(
     rows = batch * agents
     if rows == 0:
         return np.zeros((batch, agents, 2))
-    pos = position.reshape(rows, 2)
-    vel = velocity.reshape(rows, 2)
+    x, y = (np.ascontiguousarray(position[..., i]).reshape(rows) for i in (0, 1))
+    vx, vy = (np.ascontiguousarray(velocity[..., i]).reshape(rows) for i in (0, 1))
+    pref_x, pref_y = (np.ascontiguousarray(pref_velocity[..., i]).reshape(rows) for i in (0, 1))
     rad = radius.reshape(rows)
     speed = max_speed.reshape(rows)
-    pref = pref_velocity.reshape(rows, 2)
-    episode = np.repeat(np.arange(batch), agents)
 
-    # Neighbours: the max_neighbors closest seen agents strictly within neighbor_dist, nearest first.
-    dist_sq = np.sum((position[:, :, None] - position[:, None]) ** 2, axis=-1)
-    candidate = sees & (dist_sq < config.neighbor_dist**2)
-    keyed = np.where(candidate, dist_sq, np.inf).reshape(rows, agents)
-    k = min(config.max_neighbors, agents - 1)  # an agent never neighbours itself
-    order = np.argsort(keyed, axis=1, kind="stable")[:, :k]
-    neighbor_valid = np.take_along_axis(candidate.reshape(rows, agents), order, axis=1)
-    neighbors = order + (episode * agents)[:, None]
-
-    obstacle = _obstacle_lines(pos, vel, rad, speed, episode, edges, config.time_horizon_obst) if edges is not None else None
-    agent = _agent_lines(pos, vel, rad, neighbors, neighbor_valid, 1.0 / config.time_horizon, dt)
-    if obstacle is None or obstacle.point.shape[1] == 0:
-        lines, num_obstacle_slots = agent, 0
-    else:
-        num_obstacle_slots = obstacle.point.shape[1]
-        lines = _Lines(
-            np.concatenate([obstacle.point, agent.point], axis=1),
-            np.concatenate([obstacle.direction, agent.direction], axis=1),
-            np.concatenate([obstacle.valid, agent.valid], axis=1),
-        )
-    result, feasible = _linear_program2(lines, speed, pref, direction_opt=False)
+    neighbors, neighbor_valid = _neighbors(position, sees, config)
+    lines = _agent_lines(x, y, vx, vy, rad, neighbors, neighbor_valid, 1.0 / config.time_horizon, dt)
+    num_obstacle_slots = 0
+    if edges is not None and edges.count:
+        obstacle = _obstacle_lines(position, velocity, rad, speed, edges, config.time_horizon_obst)
+        num_obstacle_slots = obstacle.px.shape[0]
+        lines = _Lines.concatenate(obstacle, lines)
+    result_x, result_y, feasible = _linear_program2(lines, speed, pref_x, pref_y, direction_opt=False)
     if not feasible.all():
         # RVO2 enters linearProgram3 at its first failing line with its partial result; the
         # minimax optimum it converges to is the same when started from the first line with the
         # start point (tests/world/test_orca.py compares against RVO2).
-        begin = np.where(feasible, lines.point.shape[1], 0)
-        result = _linear_program3(lines, num_obstacle_slots, begin, speed, result)
-    return result.reshape(batch, agents, 2)
+        infeasible = np.flatnonzero(~feasible)
+        result_x[infeasible], result_y[infeasible] = _infeasible_velocities(
+            lines.columns(infeasible), num_obstacle_slots, speed[infeasible], result_x[infeasible], result_y[infeasible]
+        )
+    return np.stack([result_x, result_y], axis=-1).reshape(batch, agents, 2)

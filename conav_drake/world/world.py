@@ -46,6 +46,11 @@ def rotate(heading: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
 
 
+def _norm(xy: np.ndarray) -> np.ndarray:
+    """|xy| over a last axis of 2: np.hypot of the components costs a fraction of np.linalg.norm."""
+    return np.hypot(xy[..., 0], xy[..., 1])
+
+
 def reward_distances(
     robot_position: np.ndarray,
     robot_radius: float,
@@ -61,16 +66,16 @@ def reward_distances(
 
     Shared by the fast world and the Drake diagram's episode monitor, so both score alike.
     """
-    gaps = np.linalg.norm(human_position - robot_position[:, None], axis=-1) - human_radius - robot_radius
+    gaps = _norm(human_position - robot_position[:, None]) - human_radius - robot_radius
     d_min = np.where(human_present, gaps, np.inf).min(axis=1, initial=np.inf)
-    d_pr = np.linalg.norm(handle - hands, axis=-1)
+    d_pr = _norm(handle - hands)
     if obstacles is None:
         d_o = np.full(len(robot_position), np.inf)
     else:
         polygons, edges = obstacles
         centre = robot_position[:, None]
         d_o = distance_to_obstacles(centre, edges, inside_polygons(centre, polygons))[:, 0] - robot_radius
-    d_goal = np.linalg.norm(goal - robot_position, axis=-1)
+    d_goal = _norm(goal - robot_position)
     return {"d_min": d_min, "d_pr": d_pr, "d_o": d_o, "d_goal": d_goal}
 
 
@@ -150,7 +155,7 @@ class CoNavWorld:
         self.steps[rows] = 0
         self.episode_id[rows] = self._next_episode_id + np.arange(n_rows)
         self._next_episode_id += n_rows
-        self.previous_goal_distance[rows] = np.linalg.norm(to_goal, axis=-1)
+        self.previous_goal_distance[rows] = _norm(to_goal)
         self.path_length[rows] = 0.0
         self.min_human_distance[rows] = np.inf
         self.intimate_steps[rows] = 0
@@ -209,7 +214,7 @@ class CoNavWorld:
         if crowd.model == "orca":
             # DS-RNN's ORCA: preferred velocity towards the goal, unit length when farther than 1 m.
             to_goal = goal - position
-            length = np.linalg.norm(to_goal, axis=-1, keepdims=True)
+            length = _norm(to_goal)[..., None]
             pref = np.where(length > 1.0, to_goal / np.where(length > 0, length, 1.0), to_goal)
             padded = radius + _ORCA_RADIUS_PAD_M + crowd.orca.safety_space
             new = orca_velocities(position, velocity, padded, speed, pref, sees, crowd.orca, config.dt_s, edges)
@@ -221,7 +226,7 @@ class CoNavWorld:
         crowd = self.config.crowd
         rng = self.rng
         arrived = self.human_present & (
-            np.linalg.norm(self.human_goal - self.human_position, axis=-1) < self.human_radius
+            _norm(self.human_goal - self.human_position) < self.human_radius
         )
         change = arrived & (rng.random(arrived.shape) <= crowd.end_goal_change_chance)
         periodic = (self.steps % crowd.goal_change_interval_steps == 0)[:, None]
@@ -256,7 +261,7 @@ class CoNavWorld:
         actions = np.asarray(actions, dtype=float)
         if actions.shape != (self.num_envs, 2) or not np.all(np.isfinite(actions)):
             raise ValueError(f"actions: must be finite with shape ({self.num_envs}, 2), got shape {actions.shape}")
-        speed = np.linalg.norm(actions, axis=-1, keepdims=True)
+        speed = _norm(actions)[:, None]
         v_max = config.robot.max_speed_mps
         robot_velocity = np.where(speed > v_max, actions * (v_max / np.where(speed > 0, speed, 1.0)), actions)
 
@@ -265,7 +270,7 @@ class CoNavWorld:
             config.patient, self.patient_state, self.rng, robot_velocity, self.patient_position, self.handle_position(), dt
         )
         acceleration = (robot_velocity - self.robot_velocity) / dt
-        jerk = np.linalg.norm(acceleration - self.previous_acceleration, axis=-1) / dt
+        jerk = _norm(acceleration - self.previous_acceleration) / dt
         self.jerk_sum += np.where(self.steps >= 1, jerk, 0.0)
         self.previous_acceleration = acceleration
         self.robot_velocity = robot_velocity
@@ -275,7 +280,7 @@ class CoNavWorld:
         self.human_velocity = human_velocity
         self.human_position = self.human_position + dt * human_velocity
         self.steps += 1
-        self.path_length += np.linalg.norm(robot_velocity, axis=-1) * dt
+        self.path_length += _norm(robot_velocity) * dt
 
         d = self.distances()
         tolerance = config.robot.goal_tolerance_m
@@ -322,10 +327,11 @@ class CoNavWorld:
             v = self.robot_velocity[rows]
             centre = np.arctan2(v[:, 1], v[:, 0])
         offset = self.human_position[rows] - self.robot_position[rows, None]
-        axis = np.stack([np.cos(centre), np.sin(centre)], axis=-1)[:, None]
-        norm = np.linalg.norm(offset, axis=-1)
-        cos_angle = np.sum(offset * axis, axis=-1) / np.where(norm > 0, norm, 1.0)
-        inside = np.arccos(np.clip(cos_angle, -1.0, 1.0)) <= np.radians(obs_config.fov_deg) / 2
+        norm = _norm(offset)
+        along = offset[..., 0] * np.cos(centre)[:, None] + offset[..., 1] * np.sin(centre)[:, None]
+        cos_angle = np.clip(along / np.where(norm > 0, norm, 1.0), -1.0, 1.0)
+        # The angle is within fov / 2 (<= 180 deg) exactly when its cosine is at least cos(fov / 2).
+        inside = cos_angle >= np.cos(np.radians(obs_config.fov_deg) / 2)
         return inside & self.human_present[rows]
 
     def observe(self, rows: np.ndarray, reset: bool) -> dict[str, np.ndarray]:

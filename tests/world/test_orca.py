@@ -58,6 +58,35 @@ def test_agent_velocities_match_rvo2():
     assert errors.max() < 5e-3
 
 
+def test_neighbour_selection_matches_rvo2():
+    pyrvo = pytest.importorskip("pyrvo")
+    rng = np.random.default_rng(5)
+    errors = []
+    for _ in range(60):
+        # More agents than max_neighbors + 1: each keeps only its 10 closest.
+        scene = _random_scene(rng, 15)
+        errors.append(np.abs(_ours(*scene) - _pyrvo_velocities(pyrvo, *scene)).max(axis=1))
+    errors = np.concatenate(errors)
+    assert np.median(errors) < 1e-5
+    assert np.mean(errors < 1e-3) >= 0.995
+
+
+def test_minimax_matches_sequential_linear_program3(monkeypatch):
+    # Dense scenes: most agents' lines are infeasible, and most of those optima lie on the speed circle.
+    from conav_drake.world import orca
+
+    rng = np.random.default_rng(4)
+    scenes = []
+    for _ in range(20):
+        position = rng.uniform(-2.5, 2.5, (20, 2))
+        scenes.append((position,) + _random_scene(rng, 20)[1:])
+    fast = [_ours(*scene) for scene in scenes]
+    # Leave every infeasible row to RVO2's sequential pass.
+    monkeypatch.setattr(orca, "_minimax", lambda lines, radius: (radius * 0.0, radius * 0.0, np.zeros(len(radius), dtype=bool)))
+    for scene, expected in zip(scenes, fast):
+        np.testing.assert_allclose(_ours(*scene), expected, atol=1e-9)
+
+
 def test_obstacle_velocities_match_rvo2():
     pyrvo = pytest.importorskip("pyrvo")
     rng = np.random.default_rng(1)
