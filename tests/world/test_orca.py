@@ -44,31 +44,22 @@ def _ours(position, velocity, radius, max_speed, pref, polygons=None):
     return orca_velocities(position[None], velocity[None], radius[None], max_speed[None], pref[None], sees, CONFIG, DT, edges)[0]
 
 
-def test_agent_velocities_match_rvo2():
+@pytest.mark.parametrize(
+    "agents, scenes, seed",
+    [(10, 100, 0), (15, 60, 5)],  # 15 > max_neighbors + 1: each agent keeps only its 10 closest
+)
+def test_agent_velocities_match_rvo2(agents, scenes, seed):
     pyrvo = pytest.importorskip("pyrvo")
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     errors = []
-    for _ in range(100):
-        scene = _random_scene(rng, 10)
+    for _ in range(scenes):
+        scene = _random_scene(rng, agents)
         errors.append(np.abs(_ours(*scene) - _pyrvo_velocities(pyrvo, *scene)).max(axis=1))
     errors = np.concatenate(errors)
     # RVO2 runs in float32: agreement to ~1e-6 typically, 2e-3 in rare near-degenerate LPs.
     assert np.median(errors) < 1e-5
     assert np.mean(errors < 1e-3) >= 0.995
     assert errors.max() < 5e-3
-
-
-def test_neighbour_selection_matches_rvo2():
-    pyrvo = pytest.importorskip("pyrvo")
-    rng = np.random.default_rng(5)
-    errors = []
-    for _ in range(60):
-        # More agents than max_neighbors + 1: each keeps only its 10 closest.
-        scene = _random_scene(rng, 15)
-        errors.append(np.abs(_ours(*scene) - _pyrvo_velocities(pyrvo, *scene)).max(axis=1))
-    errors = np.concatenate(errors)
-    assert np.median(errors) < 1e-5
-    assert np.mean(errors < 1e-3) >= 0.995
 
 
 def test_minimax_matches_sequential_linear_program3(monkeypatch):
