@@ -105,8 +105,9 @@ def run(args: argparse.Namespace) -> int:
     network = make_network_for(env, args.model)
     meta = {
         "command": "conav train " + " ".join(
-            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+            f"--{k.replace('_', '-')}" + ("" if v is True else f" {v}") for k, v in vars(args).items()
             if k not in ("func", "command", "resume", "no_progress") and v is not None and v is not False
+            and not (k == "beta_decay_fraction" and not args.imitate)
         ),
         "model": args.model,
         "scenario": to_dict(scenario),
