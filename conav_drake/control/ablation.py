@@ -61,6 +61,8 @@ class AblationConfig:
     seed: int = 0
     workers: int = 2  # local processes; cells are the unit of work
     human_source: Literal["truth", "belief"] = "truth"
+    # Overrides every scenario's crowd.react_to_robot (None: the scenario's own, DS-RNN's False).
+    crowd_reacts: bool | None = None
     filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
         default_factory=lambda: {"osqp": SafetyFilterConfig()}
     )
@@ -165,12 +167,14 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     from conav_drake.control.world_adapter import FilterLayer, MpcPolicy, SafetyStack, StopLayer
     from conav_drake.evaluate import run_episodes, summarize
     from conav_drake.policy.runner import scenario_for_policy
-    from conav_drake.world.config import scenario_config
+    from conav_drake.world.config import scenario_config, with_crowd_reacting
     from conav_drake.world.policies import make_policy
     from conav_drake.world.world import CoNavWorld
 
     start = time.perf_counter()
     scenario = scenario_config(cell.scenario, humans=cell.humans)
+    if config.crowd_reacts is not None:
+        scenario = with_crowd_reacting(scenario, config.crowd_reacts)
     if cell.policy in LEARNED:
         scenario = scenario_for_policy(scenario, config.checkpoints[cell.policy])
     world = CoNavWorld(scenario, min(config.batch, cell.episodes), seed=config.seed)

@@ -124,3 +124,16 @@ def test_a_learned_arm_runs_from_its_checkpoint(tmp_path):
     result = run_cell(config, Cell("circle_crossing", 3, "v1", "osqp", "on", 1))
     assert result["episodes"] == 1
     assert result["filter"]["calls"] > 0
+
+
+def test_crowd_reacts_overrides_every_cell_and_the_shipped_learned_config_loads():
+    cell = Cell("circle_crossing", 10, "straight", "off", "off", 24)
+    base = {**TINY, "humans": [10], "episodes": 24, "batch": 24}
+    ignoring = run_cell(from_dict(AblationConfig, {**base, "crowd_reacts": False}), cell)["metrics"]
+    reacting = run_cell(from_dict(AblationConfig, {**base, "crowd_reacts": True}), cell)["metrics"]
+    # A robot driving straight at its goal is run into less often by humans who step aside.
+    assert reacting["collision_dynamic"] < ignoring["collision_dynamic"]
+    from conav_drake.config import load_yaml
+
+    shipped = load_yaml(AblationConfig, "configs/ablation/learned.yaml")
+    assert shipped.crowd_reacts is True and "v1" in shipped.policies
