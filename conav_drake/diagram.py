@@ -139,15 +139,14 @@ class CoNavDiagram:
 
 
 def _robot_selectors(builder, plant, robot):
-    """Gains that pick [x, y, vx, vy], [yaw] and [vx, vy] from the base state [x, y, yaw, vx, vy, w]."""
+    """Gains that pick [x, y, vx, vy] and [yaw] from the base state [x, y, yaw, vx, vy, w]."""
     pick_state = np.zeros((4, 6))
     pick_state[[0, 1, 2, 3], [0, 1, 3, 4]] = 1.0
     state = builder.AddNamedSystem("robot_state", MatrixGain(pick_state))
     yaw = builder.AddNamedSystem("robot_yaw", MatrixGain(np.eye(6)[[2]]))
-    velocity = builder.AddNamedSystem("robot_velocity", MatrixGain(np.eye(6)[[3, 4]]))
-    for gain in (state, yaw, velocity):
+    for gain in (state, yaw):
         builder.Connect(plant.get_state_output_port(robot.base_instance), gain.get_input_port())
-    return state.get_output_port(), yaw.get_output_port(), velocity.get_output_port()
+    return state.get_output_port(), yaw.get_output_port()
 
 
 def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = None, log: bool = True) -> CoNavDiagram:
@@ -183,14 +182,15 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         systems[name] = builder.AddSystem(system)
         return systems[name]
 
-    robot_state, robot_yaw, robot_velocity = _robot_selectors(builder, plant, robot)
+    robot_state, robot_yaw = _robot_selectors(builder, plant, robot)
 
     crowd = add("crowd_generator", CrowdGenerator(world, scene_graph, plant, geometry=config.crowd_geometry))
     builder.Connect(crowd.get_output_port(1), scene_graph.get_source_pose_port(crowd.source_id))
     builder.Connect(robot_state, crowd.get_input_port(0))
 
-    gait = add("patient_gait", PatientGait(plant, robot, patient, scenario.patient, dt, seed=config.seed))
-    builder.Connect(robot_velocity, gait.get_input_port(0))
+    gait = add("patient_gait", PatientGait(
+        plant, robot, patient, scenario.patient, dt, seed=config.seed, offset_s=6 * STAGE_OFFSET_S,
+    ))
     builder.Connect(plant.get_body_poses_output_port(), gait.get_input_port(1))
     builder.Connect(gait.get_output_port(0), plant.get_desired_state_input_port(patient.instance))
     builder.Connect(gait.get_output_port(1), crowd.get_input_port(1))
@@ -264,6 +264,9 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         for port, source in enumerate((command, robot_state, robot_yaw, patient_estimate)):
             builder.Connect(source, stop.get_input_port(port))
         command = stop.get_output_port(0)
+
+    # The patient feels the command the base gets for this tick, as in the fast world (Eq. 8).
+    builder.Connect(command, gait.get_input_port(0))
 
     # Base command: [q_d, v_d] with p = 0 gains, so only (vx, vy, 0) matters.
     to_desired = np.zeros((6, 2))

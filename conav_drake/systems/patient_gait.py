@@ -9,7 +9,11 @@ perception gait model's leg offsets for the distance walked, so the rear lidar s
 alternating stance and swing.
 
 Ports
-- input  `robot_velocity` (2,): the base's velocity in the world (measured)
+- input  `robot_velocity` (2,): the velocity the base is commanded for the coming tick, in the
+  world (the diagram connects the final command, ticking `offset_s` after it changes: the fast
+  world's patient model takes the robot's action over the step, and the measured velocity at the
+  tick would still be the previous command's, one tick of extra reaction lag). No output depends
+  on it directly, so it may close a loop through the policy.
 - input  `body_poses`: the plant's body poses (handle, hands and pelvis)
 - output `desired_state` (10,): [q_d, v_d] for the patient instance's PD actuators
   (x, y, yaw, left hip, right hip); the planar positions are unused (p = 0 gains)
@@ -24,7 +28,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import InputPortIndex, LeafSystem
 
 from conav_drake import platform
 from conav_drake.perception.synthetic import gait_leg_offsets
@@ -45,6 +49,7 @@ class PatientGait(LeafSystem):
         config: PatientConfig,
         dt: float,
         seed: int = 0,
+        offset_s: float = 0.0,
     ):
         super().__init__()
         if dt <= 0:
@@ -67,10 +72,12 @@ class PatientGait(LeafSystem):
         self._velocity = self.DeclareDiscreteState(2)
         self._walked = self.DeclareDiscreteState(1)
         self._tick_time = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(dt, 0.0, self._tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(dt, offset_s, self._tick)
         self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: tick now
-        self.DeclareVectorOutputPort("desired_state", 10, self._calc_desired_state)
-        self.DeclareVectorOutputPort("patient_state", 4, self._calc_patient_state)
+        # The outputs read the state, the time and the poses, never the robot's velocity.
+        depends = {self.time_ticket(), self.all_state_ticket(), self.input_port_ticket(InputPortIndex(1))}
+        self.DeclareVectorOutputPort("desired_state", 10, self._calc_desired_state, prerequisites_of_calc=depends)
+        self.DeclareVectorOutputPort("patient_state", 4, self._calc_patient_state, prerequisites_of_calc=depends)
 
     def _pose(self, poses, body_and_offset) -> RigidTransform:
         body, offset = body_and_offset

@@ -39,6 +39,14 @@ def test_ports():
         PatientGait(plant, robot, patient, PatientConfig(), dt=0.0)
 
 
+def test_outputs_do_not_feed_through_the_commanded_velocity():
+    # The diagram feeds the final base command back in; a feedthrough would be an algebraic loop.
+    _, _, _, _, gait = make_gait_diagram()
+    for output in range(2):
+        assert not gait.HasDirectFeedthrough(0, output)
+        assert gait.HasDirectFeedthrough(1, output)
+
+
 def test_tick_uses_the_world_patient_model():
     diagram, plant, robot, patient, gait = make_gait_diagram()
     context = diagram.CreateDefaultContext()
