@@ -55,7 +55,9 @@ class CoNavDiagramConfig:
     scenario: str = "circle_crossing"  # a built-in scenario name or a scenario YAML file
     humans: Optional[int] = None  # overrides the scenario's human count
     patient_model: Optional[str] = None  # "coupled" or "paper": overrides the scenario's
-    crowd_reacts: Optional[bool] = None  # overrides the scenario's crowd.react_to_robot
+    # Humans avoid the robot and patient by default: the crowd the shipped policies were trained
+    # with (docs/policy.md). None keeps the scenario's own crowd.react_to_robot (DS-RNN: False).
+    crowd_reacts: Optional[bool] = True
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
     policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
     filter: bool = True  # the OSQP safety filter between the policy and the base
