@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Copies the resumable state of training runs (runs/NAME: trainer_state.pt, policy, log, done flag)
 # into models/training/NAME, which is committed, so the next session can resume them.
-# Usage: scripts/save_training.sh NAME [NAME ...]   e.g. scripts/save_training.sh v1_stage0 v1_stage5
+# Usage: scripts/save_training.sh NAME [NAME ...]   e.g. scripts/save_training.sh v1_imitate v1_ppo
 set -euo pipefail
 cd "$(dirname "$0")/.."
 for name in "$@"; do
