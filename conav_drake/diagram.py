@@ -111,14 +111,12 @@ def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDia
 def episode_world(config: CoNavDiagramConfig):
     """The fast-world episode (B = 1) this config describes, reset with its seed."""
     from conav_drake.policy.runner import scenario_for_policy
-    from conav_drake.world.config import scenario_config, with_crowd_reacting
+    from conav_drake.world.config import scenario_config
     from conav_drake.world.world import CoNavWorld
 
-    scenario = scenario_config(config.scenario, humans=config.humans)
-    if config.patient_model is not None:
-        scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=config.patient_model))
-    if config.crowd_reacts is not None:
-        scenario = with_crowd_reacting(scenario, config.crowd_reacts)
+    scenario = scenario_config(
+        config.scenario, humans=config.humans, patient_model=config.patient_model, crowd_reacts=config.crowd_reacts
+    )
     world = CoNavWorld(scenario_for_policy(scenario, config.policy), 1, config.seed)
     world.reset(seed=config.seed)
     return world

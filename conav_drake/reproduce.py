@@ -16,7 +16,6 @@ so our success excludes it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 from conav_drake.config import ConfigError
@@ -66,12 +65,10 @@ def measure_cell(
     """One measured cell on the fast world; raises ConfigError if the model's checkpoint is missing."""
     from conav_drake.evaluate import run_episodes, summarize
     from conav_drake.policy.runner import load_any_policy, scenario_for_policy
-    from conav_drake.world.config import scenario_config, with_crowd_reacting
+    from conav_drake.world.config import scenario_config
     from conav_drake.world.world import CoNavWorld
 
-    scenario = scenario_config(scenario_name, humans=humans)
-    scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=patient_model))
-    scenario = with_crowd_reacting(scenario, CROWD_SETTINGS[crowd])
+    scenario = scenario_config(scenario_name, humans=humans, patient_model=patient_model, crowd_reacts=CROWD_SETTINGS[crowd])
     world = CoNavWorld(scenario_for_policy(scenario, model), min(64, episodes), seed=seed)
     policy = load_any_policy(model, world)
     summary = summarize(run_episodes(world, policy, episodes))

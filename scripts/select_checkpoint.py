@@ -21,12 +21,12 @@ from tqdm import tqdm
 
 from conav_drake.evaluate import run_episodes, summarize
 from conav_drake.policy.runner import load_any_policy
-from conav_drake.world.config import scenario_config, with_crowd_reacting
+from conav_drake.world.config import scenario_config
 from conav_drake.world.world import CoNavWorld
 
 
 def evaluate(checkpoint: Path, humans: int, episodes: int, seed: int, reacts: bool) -> dict:
-    scenario = with_crowd_reacting(scenario_config("circle_crossing", humans=humans), reacts)
+    scenario = scenario_config("circle_crossing", humans=humans, crowd_reacts=reacts)
     world = CoNavWorld(scenario, min(64, episodes), seed=seed)
     return summarize(run_episodes(world, load_any_policy(str(checkpoint), world), episodes))["metrics"]
 

@@ -36,7 +36,6 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
 
     import torch
 
@@ -48,13 +47,14 @@ def run(args: argparse.Namespace) -> int:
     check_range("batch", args.batch, 1, 4096)
     if args.humans is not None and args.humans < 0:
         raise ConfigError(f"humans: must be >= 0, got {args.humans}")
+    crowd_reacts = None if args.crowd_reacts is None else args.crowd_reacts == "yes"
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config
 
         config = load_diagram_config(
             args.config, policy=args.policy, scenario=args.scenario, humans=args.humans, seed=args.seed,
             patient_model=args.patient, perception=args.perception,
-            crowd_reacts=None if args.crowd_reacts is None else args.crowd_reacts == "yes",
+            crowd_reacts=crowd_reacts,
             filter=False if args.no_filter else None, stop=False if args.no_stop else None,
         )
         records, extra = run_drake_episodes(config, args.episodes, progress=True)
@@ -64,17 +64,13 @@ def run(args: argparse.Namespace) -> int:
         batch = 1
     else:
         from conav_drake.policy.runner import load_any_policy, scenario_for_policy
-        from conav_drake.world.config import scenario_config, with_crowd_reacting
+        from conav_drake.world.config import scenario_config
         from conav_drake.world.world import CoNavWorld
 
         if args.config or args.no_filter or args.no_stop or args.perception:
             raise ConfigError("--config, --no-filter, --no-stop and --perception apply to --engine drake only "
                               "(the fast world's filter arms are in `conav ablate`)")
-        scenario = scenario_config(args.scenario, humans=args.humans)
-        if args.patient is not None:
-            scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient))
-        if args.crowd_reacts is not None:
-            scenario = with_crowd_reacting(scenario, args.crowd_reacts == "yes")
+        scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts)
         scenario = scenario_for_policy(scenario, args.policy)
         world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
         policy = load_any_policy(args.policy, world)

@@ -8,7 +8,6 @@ import platform as host
 from pathlib import Path
 
 from conav_drake.config import ConfigError
-from conav_drake.world.config import with_crowd_reacting
 
 
 def add_parser(subparsers) -> None:
@@ -65,15 +64,12 @@ def training_scenario(args):
     from conav_drake.policy.runner import scenario_for_policy
     from conav_drake.world.config import scenario_config
 
-    scenario = scenario_config(args.scenario, humans=args.humans)
+    crowd_reacts = None if args.crowd_reacts is None else args.crowd_reacts == "yes"
+    scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient_model, crowd_reacts=crowd_reacts)
     if args.humans_min is not None:
         if args.humans is None:
             raise ConfigError("--humans-min needs --humans (the largest count)")
         scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
-    if args.patient_model:
-        scenario = dataclasses.replace(scenario, patient=dataclasses.replace(scenario.patient, model=args.patient_model))
-    if args.crowd_reacts:
-        scenario = with_crowd_reacting(scenario, args.crowd_reacts == "yes")
     if args.patient_velocity_noise is not None:
         observation = dataclasses.replace(scenario.observation, patient_velocity_noise_mps=args.patient_velocity_noise)
         scenario = dataclasses.replace(scenario, observation=observation)

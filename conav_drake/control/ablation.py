@@ -167,14 +167,12 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     from conav_drake.control.world_adapter import FilterLayer, MpcPolicy, SafetyStack, StopLayer
     from conav_drake.evaluate import run_episodes, summarize
     from conav_drake.policy.runner import scenario_for_policy
-    from conav_drake.world.config import scenario_config, with_crowd_reacting
+    from conav_drake.world.config import scenario_config
     from conav_drake.world.policies import make_policy
     from conav_drake.world.world import CoNavWorld
 
     start = time.perf_counter()
-    scenario = scenario_config(cell.scenario, humans=cell.humans)
-    if config.crowd_reacts is not None:
-        scenario = with_crowd_reacting(scenario, config.crowd_reacts)
+    scenario = scenario_config(cell.scenario, humans=cell.humans, crowd_reacts=config.crowd_reacts)
     if cell.policy in LEARNED:
         scenario = scenario_for_policy(scenario, config.checkpoints[cell.policy])
     world = CoNavWorld(scenario, min(config.batch, cell.episodes), seed=config.seed)

@@ -280,8 +280,15 @@ SCENARIO_NAMES = ("circle_crossing", "hospital_corridor")
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 
 
-def scenario_config(name_or_path: str, humans: int | None = None) -> ScenarioConfig:
-    """A built-in scenario by name, or a YAML file; `humans` overrides the human count."""
+def scenario_config(
+    name_or_path: str,
+    humans: int | None = None,
+    patient_model: str | None = None,
+    crowd_reacts: bool | None = None,
+) -> ScenarioConfig:
+    """A built-in scenario by name, or a YAML file. Overrides, each when not None: `humans` the
+    human count, `patient_model` the patient model ("coupled" or "paper"), `crowd_reacts` whether
+    humans avoid the robot and patient (crowd.react_to_robot; DS-RNN: False)."""
     if name_or_path in SCENARIO_NAMES:
         defaults = {"hospital_corridor": {"kind": "hospital_corridor", "humans": 7, "humans_min": 2,
                                           "crowd": {"goal_change_chance": 0.0}}}
@@ -294,9 +301,8 @@ def scenario_config(name_or_path: str, humans: int | None = None) -> ScenarioCon
         # An explicit count is exact (Table 2's "10 humans"), replacing any per-episode range.
         check_range("humans", humans, 0, 500)
         config = dataclasses.replace(config, humans=humans, humans_min=None)
+    if patient_model is not None:
+        config = dataclasses.replace(config, patient=dataclasses.replace(config.patient, model=patient_model))
+    if crowd_reacts is not None:
+        config = dataclasses.replace(config, crowd=dataclasses.replace(config.crowd, react_to_robot=crowd_reacts))
     return config
-
-
-def with_crowd_reacting(config: ScenarioConfig, reacts: bool) -> ScenarioConfig:
-    """The scenario with humans that do (True) or do not (False, DS-RNN) avoid the robot and patient."""
-    return dataclasses.replace(config, crowd=dataclasses.replace(config.crowd, react_to_robot=reacts))

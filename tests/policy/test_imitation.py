@@ -6,13 +6,13 @@ from test_ppo_training import TINY
 
 from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer, teacher_agreement
 from conav_drake.policy.ppo import PPOConfig, make_network_for
-from conav_drake.world.config import scenario_config, with_crowd_reacting
+from conav_drake.world.config import scenario_config
 from conav_drake.world.envs import CoNavVectorEnv
 
 
 def make_imitation(out_dir, total_steps, seed=0, **imitation):
     torch.manual_seed(seed)
-    scenario = with_crowd_reacting(scenario_config("circle_crossing", humans=2), True)
+    scenario = scenario_config("circle_crossing", humans=2, crowd_reacts=True)
     config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, learning_rate=3e-3)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
     network = make_network_for(env, "v1", TINY)
