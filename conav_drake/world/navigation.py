@@ -78,7 +78,8 @@ class NavigationField:
 
         The obstacles are rasterised (their edges sampled at half a cell, their interiors filled
         within their bounding boxes) and the distance transform gives each free cell the distance
-        to the nearest occupied cell centre; one cell diagonal less bounds the true distance from below.
+        to the nearest occupied cell centre; half a cell diagonal less is below the true distance
+        and within one diagonal of it (checked against the exact distance in the tests).
         """
         nx, ny = self.shape
         occupied = np.zeros(nx * ny, dtype=bool)
