@@ -43,8 +43,9 @@ def add_parser(subparsers) -> None:
                         help="keep every checkpoint's policy in DIR/checkpoints/ (for evaluation-based selection)")
     parser.add_argument("--imitate", metavar="TEACHER",
                         help="imitation warm start (DAgger) from a scripted teacher, e.g. guide, instead of PPO")
-    parser.add_argument("--beta-decay-fraction", type=float, default=0.5,
-                        help="with --imitate: share of the steps over which the teacher's share of actions falls to 0")
+    parser.add_argument("--beta-decay-fraction", type=float,
+                        help="with --imitate: share of the steps over which the teacher's share of actions "
+                        "falls to 0 (default 0.5)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -103,7 +104,6 @@ def run(args: argparse.Namespace) -> int:
         "command": "conav train " + " ".join(
             f"--{k.replace('_', '-')}" + ("" if v is True else f" {v}") for k, v in vars(args).items()
             if k not in ("func", "command", "resume", "no_progress") and v is not None and v is not False
-            and not (k == "beta_decay_fraction" and not args.imitate)
         ),
         "model": args.model,
         "scenario": to_dict(scenario),
@@ -114,11 +114,14 @@ def run(args: argparse.Namespace) -> int:
 
         init_meta = load_weights_into(network, args.init)
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
+    if args.beta_decay_fraction is not None and not args.imitate:
+        raise ConfigError("--beta-decay-fraction: applies to --imitate only")
     if args.imitate:
         from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer
 
+        schedule = {} if args.beta_decay_fraction is None else {"beta_decay_fraction": args.beta_decay_fraction}
         try:
-            imitation = ImitationConfig(teacher=args.imitate, beta_decay_fraction=args.beta_decay_fraction)
+            imitation = ImitationConfig(teacher=args.imitate, **schedule)
         except ValueError as error:
             raise ConfigError(f"--imitate/--beta-decay-fraction: {error}") from None
         trainer = ImitationTrainer(env, network, config, args.steps, args.out, imitation=imitation, meta=meta)

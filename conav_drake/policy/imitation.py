@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import torch
 
 from conav_drake.config import check_range
@@ -87,11 +86,4 @@ class ImitationTrainer(PPOTrainer):
         return row
 
 
-def teacher_agreement(trainer: ImitationTrainer, batch: dict) -> float:
-    """Mean distance (m/s) between the network's mean and the teacher on a rollout (for tests)."""
-    with torch.no_grad():
-        mean, _, _ = trainer.evaluate_sequence(batch["obs"], batch["starts"], batch["initial_hidden"])
-    return float(np.mean(np.linalg.norm((mean - batch["labels"]).numpy(), axis=-1)))
-
-
-__all__ = ["ImitationConfig", "ImitationTrainer", "teacher_agreement"]
+__all__ = ["ImitationConfig", "ImitationTrainer"]

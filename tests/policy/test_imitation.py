@@ -1,13 +1,21 @@
 """Imitation warm start (DAgger): the network learns the teacher, the schedule, exact resume."""
 
+import numpy as np
 import pytest
 import torch
 from test_ppo_training import TINY
 
-from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer, teacher_agreement
+from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer
 from conav_drake.policy.ppo import PPOConfig, make_network_for
 from conav_drake.world.config import scenario_config
 from conav_drake.world.envs import CoNavVectorEnv
+
+
+def teacher_agreement(trainer: ImitationTrainer, batch: dict) -> float:
+    """Mean distance (m/s) between the network's mean and the teacher on a rollout."""
+    with torch.no_grad():
+        mean, _, _ = trainer.evaluate_sequence(batch["obs"], batch["starts"], batch["initial_hidden"])
+    return float(np.mean(np.linalg.norm((mean - batch["labels"]).numpy(), axis=-1)))
 
 
 def make_imitation(out_dir, total_steps, seed=0, **imitation):
