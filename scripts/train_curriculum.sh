@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Two-stage training of a co-navigation policy on circle crossing (5-17 humans that react to the robot):
+# Two-stage training of a co-navigation policy on $SCENARIO (default circle crossing, HUMANS_MIN-HUMANS
+# humans, default 5-17, that react to the robot):
 #   stage 1: imitation (DAgger) of the privileged `guide` teacher, IMITATION_STEPS steps;
 #   stage 2: PPO from those weights, STEPS steps, every checkpoint kept for evaluation-based selection;
 #            models that observe the patient see its gait velocity with the EKF's in-loop error
@@ -14,7 +15,10 @@ MODEL=${1:?model: v1, v2 or dsrnn}
 STEPS=${2:-2000000}
 IMITATION_STEPS=${IMITATION_STEPS:-1500000}
 export OMP_NUM_THREADS=1
-train=(.venv/bin/conav train --model "$MODEL" --scenario circle_crossing --humans 17 --humans-min 5
+SCENARIO=${SCENARIO:-circle_crossing}
+HUMANS=${HUMANS:-17}
+HUMANS_MIN=${HUMANS_MIN:-5}
+train=(.venv/bin/conav train --model "$MODEL" --scenario "$SCENARIO" --humans "$HUMANS" --humans-min "$HUMANS_MIN"
        --crowd-reacts yes --num-envs 32 --epochs 4 --no-progress)
 imitate=runs/${MODEL}_imitate
 ppo=runs/${MODEL}_ppo

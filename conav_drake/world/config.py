@@ -113,29 +113,62 @@ class CircleCrossingConfig:
 
 
 @dataclass(frozen=True)
-class HospitalCorridorConfig:
+class FurnitureConfig:
+    """How many pieces of each kind of hospital furniture a layout holds."""
+
+    beds: int = 2  # 2.1 x 1.0 m
+    chairs: int = 2  # 0.5 x 0.5 m
+    carts: int = 1  # 0.8 x 0.5 m
+    standing_people: int = 1  # discs of 0.25 m radius
+    sitting_people: int = 1  # discs of 0.35 m radius (person on a chair)
+
+    def __post_init__(self) -> None:
+        for name in ("beds", "chairs", "carts", "standing_people", "sitting_people"):
+            check_range(name, getattr(self, name), 0, 50)
+
+
+@dataclass(frozen=True)
+class HospitalCorridorConfig(FurnitureConfig):
     """A straight corridor along x with furniture and standing/sitting people along the walls."""
 
     length_m: float = 22.0
     # A wide main corridor: beside a parked 1 m bed it leaves 2.45 m, room for the 1.24 m robot disc
     # with the 0.3 m static margin on both sides (at 3 m that margin would be 0.05 m).
     width_m: float = 3.5
-    beds: int = 2  # 2.1 x 1.0 m, parked along a wall
-    chairs: int = 2  # 0.5 x 0.5 m
-    carts: int = 1  # 0.8 x 0.5 m
-    standing_people: int = 1  # discs of 0.25 m radius next to a wall
-    sitting_people: int = 1  # discs of 0.35 m radius (person on a chair)
     robot_start_x_m: float = -7.0
     goal_x_m: float = 7.0
+    # Keep right, as hospital corridors are signed: walkers use the right half for their direction
+    # and the robot starts and ends in its right lane. Without it, oncoming walkers and a robot in
+    # the middle deadlock (docs/world.md: the guide succeeds in 9 % at 5 humans).
+    keep_right: bool = True
+    lane_gap_m: float = 0.3  # walkers' centres stay this far from the centre line, on their side
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_range("length_m", self.length_m, 4.0, 200.0)
         check_range("width_m", self.width_m, 1.5, 20.0)
-        for name in ("beds", "chairs", "carts", "standing_people", "sitting_people"):
-            check_range(name, getattr(self, name), 0, 50)
         half = self.length_m / 2
         check_range("robot_start_x_m", self.robot_start_x_m, -half + 1.0, half - 1.0)
         check_range("goal_x_m", self.goal_x_m, -half + 1.0, half - 1.0)
+        check_range("lane_gap_m", self.lane_gap_m, 0.0, self.width_m / 2 - 0.5)
+
+
+@dataclass(frozen=True)
+class WardCrossingConfig(FurnitureConfig):
+    """Circle crossing in a walled ward hall with furniture standing about: the humans, robot start
+    and goal of `circle_crossing`, the static obstacles of SOADRL's scenes (Table 2's baseline)."""
+
+    beds: int = 1
+    hall_half_size_m: float = 7.5  # walls at +-this in x and y
+    # Furniture centres lie within +-this (in x and y) and keep furniture_gap_m between pieces.
+    furniture_half_spread_m: float = 4.5
+    furniture_gap_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_range("hall_half_size_m", self.hall_half_size_m, 2.0, 100.0)
+        check_range("furniture_half_spread_m", self.furniture_half_spread_m, 0.0, self.hall_half_size_m)
+        check_range("furniture_gap_m", self.furniture_gap_m, 0.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -239,7 +272,7 @@ class RewardConfig:
 class ScenarioConfig:
     """One family of co-navigation episodes."""
 
-    kind: Literal["circle_crossing", "hospital_corridor", "free_form"] = "circle_crossing"
+    kind: Literal["circle_crossing", "hospital_corridor", "ward_crossing", "free_form"] = "circle_crossing"
     humans: int = 5  # the most moving humans in an episode (Table 1: 5, 10, 17)
     humans_min: int | None = None  # per-episode count ~ U{humans_min..humans} (Table 2: 2-7)
     dt_s: float = 0.25
@@ -251,6 +284,7 @@ class ScenarioConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     circle_crossing: CircleCrossingConfig = field(default_factory=CircleCrossingConfig)
     hospital_corridor: HospitalCorridorConfig = field(default_factory=HospitalCorridorConfig)
+    ward_crossing: WardCrossingConfig = field(default_factory=WardCrossingConfig)
     free_form: FreeFormConfig | None = None
     # Bounded placement: candidates drawn per human per round, rounds, whole-episode restarts.
     placement_candidates: int = 32
@@ -275,7 +309,7 @@ class ScenarioConfig:
             raise ConfigError("free_form: required when kind is 'free_form'")
 
 
-SCENARIO_NAMES = ("circle_crossing", "hospital_corridor")
+SCENARIO_NAMES = ("circle_crossing", "hospital_corridor", "ward_crossing")
 # The shipped scenario files live next to the package, in configs/scenarios/.
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 
@@ -290,8 +324,10 @@ def scenario_config(
     human count, `patient_model` the patient model ("coupled" or "paper"), `crowd_reacts` whether
     humans avoid the robot and patient (crowd.react_to_robot; DS-RNN: False)."""
     if name_or_path in SCENARIO_NAMES:
+        # Table 2's scenes: 2-7 humans with static obstacles (SOADRL's protocol).
         defaults = {"hospital_corridor": {"kind": "hospital_corridor", "humans": 7, "humans_min": 2,
-                                          "crowd": {"goal_change_chance": 0.0}}}
+                                          "crowd": {"goal_change_chance": 0.0}},
+                    "ward_crossing": {"kind": "ward_crossing", "humans": 7, "humans_min": 2}}
         config = from_dict(ScenarioConfig, defaults.get(name_or_path, {"kind": name_or_path}))
     elif name_or_path.endswith((".yaml", ".yml")):
         config = load_yaml(ScenarioConfig, name_or_path)

@@ -561,13 +561,15 @@ def orca_velocities(
     config: OrcaConfig,
     dt: float,
     edges: Edges | None = None,
+    obstacle_radius: np.ndarray | None = None,
 ) -> np.ndarray:
     """New velocities (B, A, 2) of A agents in each of B episodes, as one RVO2 doStep computes them.
 
     position, velocity, pref_velocity: (B, A, 2); radius (already including any safety space) and
     max_speed: (B, A); sees: (B, A, A) bool, sees[b, i, j] = agent i takes agent j into account
     (the diagonal and absent agents must be False; a one-way True models a robot that the crowd
-    ignores). edges: static obstacles of each episode, or None.
+    ignores). edges: static obstacles of each episode, or None. obstacle_radius (B, A): the radius
+    kept from the static obstacles where it differs from `radius` (RVO2 has one; default `radius`).
     """
     batch, agents, _ = position.shape
     rows = batch * agents
@@ -583,7 +585,8 @@ def orca_velocities(
     lines = _agent_lines(x, y, vx, vy, rad, neighbors, neighbor_valid, 1.0 / config.time_horizon, dt)
     num_obstacle_slots = 0
     if edges is not None and edges.count:
-        obstacle = _obstacle_lines(position, velocity, rad, speed, edges, config.time_horizon_obst)
+        obstacle_rad = rad if obstacle_radius is None else obstacle_radius.reshape(rows)
+        obstacle = _obstacle_lines(position, velocity, obstacle_rad, speed, edges, config.time_horizon_obst)
         num_obstacle_slots = obstacle.px.shape[0]
         lines = _Lines.concatenate(obstacle, lines)
     result_x, result_y, feasible = _linear_program2(lines, speed, pref_x, pref_y, direction_opt=False)

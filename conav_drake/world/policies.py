@@ -20,13 +20,14 @@ patient models under a robot that does the best it can to keep contact (docs/wor
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable, Protocol
 
 import numpy as np
 
 from conav_drake.config import ConfigError
 from conav_drake.world.navigation import NavigationField
-from conav_drake.world.orca import orca_velocities
+from conav_drake.world.orca import OrcaConfig, orca_velocities
 
 
 class Policy(Protocol):
@@ -66,8 +67,9 @@ class OrcaPolicy:
 
     avoids_map = True  # ORCA's static-obstacle constraints (RVO2's obstacles)
 
-    def __init__(self, world):
+    def __init__(self, world, orca: OrcaConfig | None = None):
         self.world = world
+        self.orca = world.config.crowd.orca if orca is None else orca
 
     def preferred_velocity(self, observation) -> np.ndarray:
         """The velocity ORCA would take without anyone around: straight to the goal at v_max."""
@@ -76,24 +78,25 @@ class OrcaPolicy:
     def __call__(self, observation):
         w = self.world
         config = w.config
-        crowd = config.crowd.orca
+        crowd = self.orca
         b, n = w.human_present.shape
         visible = observation["visible_mask"].astype(bool)
         position = np.concatenate([w.robot_position[:, None], w.human_position], axis=1)
         velocity = np.concatenate([w.robot_velocity[:, None], w.human_velocity], axis=1)
-        # The robot keeps the reward's static margin (a d_o < 0.3 m would end the episode) and the
-        # humans keep DS-RNN's safety space; ORCA has one radius per agent, so the robot's covers both.
-        robot_pad = max(crowd.safety_space, config.reward.static_distance_m)
-        radius = np.concatenate(
-            [np.full((b, 1), config.robot.radius_m + robot_pad), w.human_radius + crowd.safety_space], axis=1
-        ) + 0.01
+        # The robot keeps DS-RNN's safety space from the humans, as they do from each other, and
+        # the reward's static margin from the map (a d_o < 0.3 m ends the episode).
+        body = np.full((b, 1), config.robot.radius_m)
+        radius = np.concatenate([body + crowd.safety_space, w.human_radius + crowd.safety_space], axis=1) + 0.01
+        obstacle_radius = radius.copy()
+        obstacle_radius[:, 0] = config.robot.radius_m + max(crowd.safety_space, config.reward.static_distance_m) + 0.01
         max_speed = np.concatenate([np.full((b, 1), config.robot.max_speed_mps), w.human_speed], axis=1)
         pref = np.zeros_like(position)
         pref[:, 0] = self.preferred_velocity(observation)
         sees = np.zeros((b, n + 1, n + 1), dtype=bool)
         sees[:, 0, 1:] = visible
         edges = w.edges if w.layout.has_obstacles and self.avoids_map else None
-        return orca_velocities(position, velocity, radius, max_speed, pref, sees, crowd, config.dt_s, edges)[:, 0]
+        velocities = orca_velocities(position, velocity, radius, max_speed, pref, sees, crowd, config.dt_s, edges, obstacle_radius)
+        return velocities[:, 0]
 
     def reset(self, done):
         pass
@@ -145,10 +148,17 @@ class GuidePolicy(OrcaPolicy):
     It reads the true patient, human and map states.
     """
 
-    avoids_map = True
+
+    # Shorter horizons than the crowd's 5 s: with 5 s against the map the robot crawls beside
+    # furniture, and against people it backs away from walkers it could pass (docs/world.md).
+    time_horizon_s = 2.0
+    time_horizon_obst_s = 0.5
 
     def __init__(self, world):
-        super().__init__(world)
+        orca = dataclasses.replace(
+            world.config.crowd.orca, time_horizon=self.time_horizon_s, time_horizon_obst=self.time_horizon_obst_s
+        )
+        super().__init__(world, orca)
         self.follow = PatientFollowPolicy(world, use_map=True)
 
     def preferred_velocity(self, observation) -> np.ndarray:

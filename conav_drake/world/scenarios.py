@@ -50,6 +50,59 @@ def clear_of_obstacles(points: np.ndarray, radius: np.ndarray, polygons: Polygon
     return _clearance(points, polygons, edges) > radius[:, None] + _OBSTACLE_CLEARANCE_M
 
 
+# Furniture: (length, depth) of each box kind; discs are people as (diameter, diameter).
+_FURNITURE_BOXES = {"beds": (2.1, 1.0), "chairs": (0.5, 0.5), "carts": (0.8, 0.5)}
+_FURNITURE_DISCS = {"standing_people": 0.25, "sitting_people": 0.35}  # radius
+
+
+def furniture_items(counts) -> list[tuple[str, tuple[float, float]]]:
+    """(shape, (length, depth)) per piece of a FurnitureConfig, shape "box" or "disc"."""
+    items = [("box", size) for name, size in _FURNITURE_BOXES.items() for _ in range(getattr(counts, name))]
+    return items + [("disc", (2 * r, 2 * r)) for name, r in _FURNITURE_DISCS.items() for _ in range(getattr(counts, name))]
+
+
+def _piece_vertices(shape: str, size, centre: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(n, 8, 2) vertices of n pieces (a box uses the first 4)."""
+    vertices = np.zeros((len(centre), 8, 2))
+    if shape == "box":
+        vertices[:, :4] = box_vertices(centre, np.array(size), yaw)
+    else:
+        vertices[:] = regular_polygon_vertices(centre, np.full(len(centre), size[0] / 2))
+    return vertices
+
+
+def _room(half_x: float, half_y: float, pieces: np.ndarray, items) -> Polygons:
+    """Four walls around [-half_x, half_x] x [-half_y, half_y] plus the pieces (n, items, 8, 2)."""
+    walls = [
+        np.array([[-half_x, -half_y], [half_x, -half_y]]),
+        np.array([[half_x, half_y], [-half_x, half_y]]),
+        np.array([[-half_x, half_y], [-half_x, -half_y]]),
+        np.array([[half_x, -half_y], [half_x, half_y]]),
+    ]
+    n = len(pieces)
+    vertices = np.zeros((n, len(walls) + len(items), 8, 2))
+    counts = np.zeros((n, len(walls) + len(items)), dtype=int)
+    for w, wall in enumerate(walls):
+        vertices[:, w, :2], counts[:, w] = wall, 2
+    vertices[:, len(walls):] = pieces
+    counts[:, len(walls):] = [4 if shape == "box" else 8 for shape, _ in items]
+    return Polygons(vertices, counts)
+
+
+def _redraw_jammed(draw, n: int, restarts: int, error: str) -> np.ndarray:
+    """Calls draw(m) -> (pieces (m, ...), jammed (m,)) until every one of n episodes is unjammed."""
+    pieces, todo = None, np.arange(n)
+    for _attempt in range(restarts + 1):
+        drawn, jammed = draw(len(todo))
+        if pieces is None:
+            pieces = np.zeros((n, *drawn.shape[1:]))
+        pieces[todo[~jammed]] = drawn[~jammed]
+        todo = todo[jammed]
+        if len(todo) == 0:
+            return pieces
+    raise ConfigError(error)
+
+
 class Layout:
     """Base class: a layout without static obstacles."""
 
@@ -113,55 +166,23 @@ class HospitalCorridor(Layout):
     """A corridor along x: walls, furniture and static people along the walls, walkers both ways."""
 
     has_obstacles = True
-    # (length along the wall, depth from the wall) of each furniture kind; discs are (diameter, diameter).
-    _BED, _CHAIR, _CART = (2.1, 1.0), (0.5, 0.5), (0.8, 0.5)
-    _STANDING_RADIUS, _SITTING_RADIUS = 0.25, 0.35
     _GAP_M = 0.3  # between pieces along the corridor
     _KEEP_FREE_M = 1.0  # no furniture this close (in x) to the robot's start and goal
 
     def __init__(self, config):
         super().__init__(config)
-        c = config.hospital_corridor
-        self.items = (
-            [("box", self._BED)] * c.beds
-            + [("box", self._CHAIR)] * c.chairs
-            + [("box", self._CART)] * c.carts
-            + [("disc", (2 * self._STANDING_RADIUS,) * 2)] * c.standing_people
-            + [("disc", (2 * self._SITTING_RADIUS,) * 2)] * c.sitting_people
-        )
+        self.items = furniture_items(config.hospital_corridor)
 
     def obstacles(self, rng, n):
         c = self.config.hospital_corridor
-        half_l, half_w = c.length_m / 2, c.width_m / 2
-        walls = [
-            np.array([[-half_l, -half_w], [half_l, -half_w]]),
-            np.array([[half_l, half_w], [-half_l, half_w]]),
-            np.array([[-half_l, half_w], [-half_l, -half_w]]),
-            np.array([[half_l, -half_w], [half_l, half_w]]),
-        ]
         # Pieces along the walls, never overlapping in x (so one side is always free to pass);
         # episodes whose pieces jam are redrawn, a bounded number of times.
-        pieces = np.zeros((n, len(self.items), 8, 2))
-        todo = np.arange(n)
-        for _attempt in range(self.config.placement_restarts + 1):
-            drawn, jammed = self._furniture(rng, len(todo))
-            pieces[todo[~jammed]] = drawn[~jammed]
-            todo = todo[jammed]
-            if len(todo) == 0:
-                break
-        else:
-            raise ConfigError(
-                "hospital_corridor: the furniture does not fit along the corridor "
-                f"(length_m={c.length_m}); use fewer beds/chairs/carts/people or a longer corridor"
-            )
-        num_walls = len(walls)
-        vertices = np.zeros((n, num_walls + len(self.items), 8, 2))
-        counts = np.zeros((n, num_walls + len(self.items)), dtype=int)
-        for w, wall in enumerate(walls):
-            vertices[:, w, :2], counts[:, w] = wall, 2
-        vertices[:, num_walls:] = pieces
-        counts[:, num_walls:] = [4 if kind == "box" else 8 for kind, _ in self.items]
-        return Polygons(vertices, counts)
+        pieces = _redraw_jammed(
+            lambda m: self._furniture(rng, m), n, self.config.placement_restarts,
+            "hospital_corridor: the furniture does not fit along the corridor "
+            f"(length_m={c.length_m}); use fewer beds/chairs/carts/people or a longer corridor",
+        )
+        return _room(c.length_m / 2, c.width_m / 2, pieces, self.items)
 
     def _furniture(self, rng, n):
         """Vertices (n, items, 8, 2) of the furniture (boxes use the first 4), and jammed episodes."""
@@ -183,38 +204,88 @@ class HospitalCorridor(Layout):
             intervals = np.concatenate([intervals, np.stack([choice - length / 2, choice + length / 2], -1)[:, None]], 1)
             side = np.where(rng.random(n) < 0.5, -1.0, 1.0)
             centre = np.stack([choice, side * (half_w - depth / 2 - 0.05)], axis=-1)
-            if kind == "box":
-                pieces[:, i, :4] = box_vertices(centre, np.array([length, depth]), np.zeros(n))
-            else:
-                pieces[:, i] = regular_polygon_vertices(centre, np.full(n, depth / 2))
+            pieces[:, i] = _piece_vertices(kind, (length, depth), centre, np.zeros(n))
         return pieces, jammed
 
     def robot_start_goal(self, rng, n):
         c = self.config.hospital_corridor
-        start = np.stack([np.full(n, c.robot_start_x_m), rng.uniform(-0.3, 0.3, n)], axis=-1)
-        goal = np.stack([np.full(n, c.goal_x_m), rng.uniform(-0.3, 0.3, n)], axis=-1)
+        centre = 0.0
+        if c.keep_right:
+            # The robot heads +x, so its right is -y: the middle of the strip its disc can use
+            # there while keeping the static margin (plus 0.15 m) from the wall.
+            reach = c.width_m / 2 - self.config.robot.radius_m - self.config.reward.static_distance_m - 0.15
+            centre = -max(reach - 0.15, 0.0)
+        start = np.stack([np.full(n, c.robot_start_x_m), centre + rng.uniform(-0.15, 0.15, n)], axis=-1)
+        goal = np.stack([np.full(n, c.goal_x_m), centre + rng.uniform(-0.15, 0.15, n)], axis=-1)
         return start, goal
 
-    def _lane_points(self, rng, shape):
+    def _lane_y(self, rng, towards_positive: np.ndarray) -> np.ndarray:
+        """Walkers' lateral positions: anywhere across, or in the right half for their heading."""
         c = self.config.hospital_corridor
-        half_l, half_w = c.length_m / 2, c.width_m / 2
-        x = rng.uniform(-half_l + 0.5, half_l - 0.5, shape)
-        y = rng.uniform(-half_w + 0.5, half_w - 0.5, shape)
-        return np.stack([x, y], axis=-1)
+        edge = c.width_m / 2 - 0.5
+        if not c.keep_right:
+            return rng.uniform(-edge, edge, towards_positive.shape)
+        # Heading +x the right is -y; heading -x it is +y.
+        side = np.where(towards_positive, -1.0, 1.0)
+        return side * rng.uniform(c.lane_gap_m, edge, towards_positive.shape)
 
     def _end_goal(self, rng, towards_positive: np.ndarray):
         c = self.config.hospital_corridor
         x = np.where(towards_positive, 1.0, -1.0) * (c.length_m / 2 - 1.0)
-        y = rng.uniform(-c.width_m / 2 + 0.5, c.width_m / 2 - 0.5, x.shape)
-        return np.stack([x, y], axis=-1)
+        return np.stack([x, self._lane_y(rng, towards_positive)], axis=-1)
 
     def human_candidates(self, rng, speed, k):
-        start = self._lane_points(rng, (len(speed), k))
-        return start, self._end_goal(rng, rng.random((len(speed), k)) < 0.5)
+        c = self.config.hospital_corridor
+        towards_positive = rng.random((len(speed), k)) < 0.5
+        half_l = c.length_m / 2
+        x = rng.uniform(-half_l + 0.5, half_l - 0.5, towards_positive.shape)
+        start = np.stack([x, self._lane_y(rng, towards_positive)], axis=-1)
+        return start, self._end_goal(rng, towards_positive)
 
     def goal_candidates(self, rng, position, speed, k):
         # Walk to the far end: the end the human is not at.
         return self._end_goal(rng, np.repeat((position[:, 0] < 0.0)[:, None], k, axis=1))
+
+
+class WardCrossing(CircleCrossing):
+    """Circle crossing in a walled hall with furniture standing about (ScenarioConfig.ward_crossing)."""
+
+    has_obstacles = True
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.items = furniture_items(config.ward_crossing)
+
+    def obstacles(self, rng, n):
+        c = self.config.ward_crossing
+        pieces = _redraw_jammed(
+            lambda m: self._furniture(rng, m), n, self.config.placement_restarts,
+            f"ward_crossing: the furniture does not fit within furniture_half_spread_m={c.furniture_half_spread_m} "
+            f"keeping furniture_gap_m={c.furniture_gap_m}; use fewer pieces, a wider spread or a smaller gap",
+        )
+        return _room(c.hall_half_size_m, c.hall_half_size_m, pieces, self.items)
+
+    def _furniture(self, rng, n):
+        """Pieces at random positions and headings, each keeping the gap from the earlier ones'
+        bounding circles; episodes where a piece finds no room are jammed."""
+        c = self.config.ward_crossing
+        k = self.config.placement_candidates * 8
+        pieces = np.zeros((n, len(self.items), 8, 2))
+        placed_centre = np.zeros((n, 0, 2))
+        placed_radius = np.zeros((0,))
+        jammed = np.zeros(n, dtype=bool)
+        rows = np.arange(n)
+        for i, (shape, size) in enumerate(self.items):
+            reach = 0.5 * float(np.hypot(*size))
+            centre = rng.uniform(-c.furniture_half_spread_m, c.furniture_half_spread_m, (n, k, 2))
+            gap = np.linalg.norm(centre[:, :, None] - placed_centre[:, None], axis=-1) - placed_radius - reach
+            free = np.all(gap >= c.furniture_gap_m, axis=-1)
+            jammed |= ~free.any(axis=1)
+            choice = centre[rows, np.argmax(free, axis=1)]
+            pieces[:, i] = _piece_vertices(shape, size, choice, rng.uniform(0.0, np.pi, n))
+            placed_centre = np.concatenate([placed_centre, choice[:, None]], axis=1)
+            placed_radius = np.append(placed_radius, reach)
+        return pieces, jammed
 
 
 class FreeForm(Layout):
@@ -274,7 +345,7 @@ class FreeForm(Layout):
         return self._in_regions(rng, np.concatenate([self.spawn, self.goals]), (len(position), k))
 
 
-LAYOUTS = {"circle_crossing": CircleCrossing, "hospital_corridor": HospitalCorridor, "free_form": FreeForm}
+LAYOUTS = {"circle_crossing": CircleCrossing, "hospital_corridor": HospitalCorridor, "ward_crossing": WardCrossing, "free_form": FreeForm}
 
 
 def make_layout(config: ScenarioConfig) -> Layout:
