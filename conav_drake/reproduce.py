@@ -39,7 +39,9 @@ PAPER_ROWS = [
 
 CELLS = {
     1: [("dsrnn", "circle_crossing", h) for h in (5, 10, 17)] + [("v1", "circle_crossing", h) for h in (5, 10, 17)],
-    2: [("v2", "hospital_corridor", h) for h in (5, 10)],
+    # Table 2's scenes: SOADRL's (its baseline) static obstacles among crossing humans, i.e. the
+    # ward hall with furniture; V1, blind to the map, measures what V2's lidar edge adds.
+    2: [("v1", "ward_crossing", h) for h in (5, 10)] + [("v2", "ward_crossing", h) for h in (5, 10)],
 }
 PATIENT_MODELS = ("coupled", "paper")
 CROWD_SETTINGS = {"reacts": True, "ignores": False}
@@ -73,7 +75,8 @@ def measure_cell(
     policy = load_any_policy(model, world)
     summary = summarize(run_episodes(world, policy, episodes))
     metrics = summary["metrics"]
-    row = {"model": model, "humans": humans, "patient_model": patient_model, "crowd": crowd, "episodes": episodes}
+    row = {"model": model, "scenario": scenario_name, "humans": humans, "patient_model": patient_model, "crowd": crowd,
+           "episodes": episodes}
     row.update({key: metrics[key] for key in RATE_FIELDS})
     row["nav_time_s"] = metrics["nav_time_s"]
     row["ci95"] = {key: summary["ci95"][key] for key in RATE_FIELDS + ("nav_time_s",)}

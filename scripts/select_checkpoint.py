@@ -1,9 +1,9 @@
 """Evaluates every kept checkpoint of a training run and names the best one.
 
-Usage: .venv/bin/python scripts/select_checkpoint.py RUN_DIR [--humans 5 10 17] [--episodes 200]
-       [--seed 500] [--crowd-reacts yes|no] [--last K]
+Usage: .venv/bin/python scripts/select_checkpoint.py RUN_DIR [--scenario circle_crossing] [--humans 5 10 17]
+       [--episodes 200] [--seed 500] [--crowd-reacts yes|no] [--last K]
 Reads RUN_DIR/checkpoints/policy_*.safetensors (written by `conav train --keep-checkpoints`),
-evaluates each on circle crossing at each human count with a validation seed (not the Table 1
+evaluates each on the scenario (default circle crossing) at each human count with a validation seed (not the Table 1
 seed, 1000, so the selection does not tune on the test episodes), prints one row per checkpoint
 and writes RUN_DIR/selection.json; the best mean success (ties: fewer contact losses) is printed
 last, ready for `scripts/ship_policy.py MODEL RUN_DIR CHECKPOINT`.
@@ -20,20 +20,21 @@ import torch
 from tqdm import tqdm
 
 from conav_drake.evaluate import run_episodes, summarize
-from conav_drake.policy.runner import load_any_policy
+from conav_drake.policy.runner import load_any_policy, scenario_for_policy
 from conav_drake.world.config import scenario_config
 from conav_drake.world.world import CoNavWorld
 
 
-def evaluate(checkpoint: Path, humans: int, episodes: int, seed: int, reacts: bool) -> dict:
-    scenario = scenario_config("circle_crossing", humans=humans, crowd_reacts=reacts)
-    world = CoNavWorld(scenario, min(64, episodes), seed=seed)
+def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, seed: int, reacts: bool) -> dict:
+    scenario = scenario_config(scenario_name, humans=humans, crowd_reacts=reacts)
+    world = CoNavWorld(scenario_for_policy(scenario, str(checkpoint)), min(64, episodes), seed=seed)
     return summarize(run_episodes(world, load_any_policy(str(checkpoint), world), episodes))["metrics"]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--scenario", default="circle_crossing")
     parser.add_argument("--humans", type=int, nargs="+", default=[5, 10, 17])
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=500)
@@ -48,7 +49,7 @@ def main() -> None:
         checkpoints = checkpoints[-args.last:]
     rows = []
     for checkpoint in tqdm(checkpoints, desc="checkpoints"):
-        cells = {h: evaluate(checkpoint, h, args.episodes, args.seed, args.crowd_reacts == "yes") for h in args.humans}
+        cells = {h: evaluate(checkpoint, args.scenario, h, args.episodes, args.seed, args.crowd_reacts == "yes") for h in args.humans}
         row = {"checkpoint": str(checkpoint),
                "success": float(np.mean([c["success"] for c in cells.values()])),
                "contact_loss": float(np.mean([c["contact_loss"] for c in cells.values()])),

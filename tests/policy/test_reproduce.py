@@ -41,3 +41,10 @@ def test_cli_writes_json_and_markdown(tmp_path):
 def test_unknown_crowd_setting_is_a_clear_error():
     with pytest.raises(ConfigError, match="crowd: must be among"):
         reproduce(1, episodes=1, models=("v1",), crowds=("polite",), progress=False)
+
+
+def test_table_two_measures_the_furnished_ward():
+    rows, _ = reproduce(2, episodes=2, seed=1, models=("v1",), crowds=("reacts",), progress=False)
+    measured = [r for r in rows if r["model"] == "v1"]
+    assert {(r["scenario"], r["humans"]) for r in measured} == {("ward_crossing", 5), ("ward_crossing", 10)}
+    assert {r["model"] for r in rows if r["model"].startswith("paper_")} == {"paper_soadrl", "paper_v2"}

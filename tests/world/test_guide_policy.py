@@ -32,6 +32,13 @@ def test_guide_passes_the_corridor_furniture_keeping_contact():
     assert guide["contact_loss"] < orca["contact_loss"]
 
 
+def test_guide_crosses_the_furnished_ward_among_people_who_step_aside():
+    # The teacher V2 imitates (Table 2's scene): it must clear the furniture and the people.
+    guide = rates("guide", scenario_config("ward_crossing", humans=5, crowd_reacts=True))
+    assert guide["collision_static"] == 0.0
+    assert guide["success"] >= 0.8
+
+
 def test_evaluate_cli_crowd_reacts_override(tmp_path):
     out = {}
     for reacts in ("yes", "no"):

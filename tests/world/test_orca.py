@@ -176,3 +176,22 @@ def test_config_validation_names_the_field():
 
     with pytest.raises(ConfigError, match="time_horizon"):
         from_dict(OrcaConfig, {"time_horizon": -1.0})
+
+
+def test_obstacle_radius_keeps_its_own_distance_from_the_map():
+    # One agent heading along a wall 1 m away: with a larger obstacle radius it must not come
+    # closer than that radius; the default (None) is the agent radius, bit for bit.
+    wall = np.array([[-5.0, 1.0], [5.0, 1.0]])
+    edges = edges_of(pack_polygons([[wall]]))
+    position, velocity = np.array([[[0.0, 0.0]]]), np.zeros((1, 1, 2))
+    radius, speed, sees = np.full((1, 1), 0.3), np.full((1, 1), 1.0), np.zeros((1, 1, 1), dtype=bool)
+    pref = np.array([[[0.0, 1.0]]])  # straight at the wall
+    default = orca_velocities(position, velocity, radius, speed, pref, sees, CONFIG, DT, edges)
+    same = orca_velocities(position, velocity, radius, speed, pref, sees, CONFIG, DT, edges, radius.copy())
+    np.testing.assert_array_equal(default, same)
+    wide = np.full((1, 1), 0.9)
+    for _ in range(40):
+        velocity = orca_velocities(position, velocity, radius, speed, pref, sees, CONFIG, DT, edges, wide)
+        position = position + DT * velocity
+    assert 1.0 - position[0, 0, 1] >= 0.9 - 1e-6
+    assert 1.0 - position[0, 0, 1] <= 0.95  # it does approach as far as the wider radius allows
