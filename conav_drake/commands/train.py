@@ -46,6 +46,10 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--beta-decay-fraction", type=float,
                         help="with --imitate: share of the steps over which the teacher's share of actions "
                         "falls to 0 (default 0.5)")
+    parser.add_argument("--filter", action="store_true",
+                        help="train with the OSQP safety filter in the loop (the world executes the filtered command)")
+    parser.add_argument("--stop", action="store_true",
+                        help="train with the safety stop in the loop (at 0.20 m, as the ablation's stop arm)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -99,6 +103,12 @@ def run(args: argparse.Namespace) -> int:
     )
     torch.manual_seed(args.seed)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
+    if args.filter or args.stop:
+        from conav_drake.control.safety_filter import SafetyFilterConfig
+        from conav_drake.control.world_adapter import SafetyLayerEnv, fast_world_stop
+
+        filter_config = SafetyFilterConfig(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps)
+        env = SafetyLayerEnv(env, filter_config if args.filter else None, fast_world_stop() if args.stop else None)
     network = make_network_for(env, args.model)
     meta = {
         "command": "conav train " + " ".join(

@@ -33,17 +33,14 @@ from conav_drake.config import ConfigError, check_range, to_dict
 from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig
+from conav_drake.control.world_adapter import fast_world_stop
 
 SCRIPTED = ("straight", "orca")
 LEARNED = ("v1", "v2", "dsrnn")
 POLICIES = SCRIPTED + ("mpc",) + LEARNED
-SCENARIOS = ("circle_crossing", "hospital_corridor")
+SCENARIOS = ("circle_crossing", "hospital_corridor", "ward_crossing")
 # At most this many filter solve times per cell are kept for the histogram.
 _SOLVE_TIME_SAMPLES = 20_000
-
-
-def _ablation_stop() -> SafetyStopConfig:
-    return SafetyStopConfig(stop_distance_m=0.20, resume_distance_m=0.15, resume_ticks=1)
 
 
 @dataclasses.dataclass
@@ -53,7 +50,7 @@ class AblationConfig:
     filters: list[str] = dataclasses.field(default_factory=lambda: ["off", "osqp"])
     stops: list[Literal["off", "on"]] = dataclasses.field(default_factory=lambda: ["off", "on"])
     humans: list[int] = dataclasses.field(default_factory=lambda: [5, 10, 17])
-    scenarios: list[str] = dataclasses.field(default_factory=lambda: list(SCENARIOS))
+    scenarios: list[str] = dataclasses.field(default_factory=lambda: ["circle_crossing", "hospital_corridor"])
     episodes: int = 500
     # Fewer (or more) episodes for some policies, e.g. {mpc: 100}: the MPC costs ~10 ms per tick.
     episodes_per_policy: dict[str, int] = dataclasses.field(default_factory=dict)
@@ -66,7 +63,7 @@ class AblationConfig:
     filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
         default_factory=lambda: {"osqp": SafetyFilterConfig()}
     )
-    stop: SafetyStopConfig = dataclasses.field(default_factory=_ablation_stop)
+    stop: SafetyStopConfig = dataclasses.field(default_factory=fast_world_stop)
     mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
     checkpoints: dict[str, str] = dataclasses.field(
         default_factory=lambda: {name: f"models/policies/{name}.safetensors" for name in LEARNED}

@@ -15,6 +15,7 @@ world package is imported):
 from __future__ import annotations
 
 import collections
+import dataclasses
 from typing import Literal
 
 import numpy as np
@@ -26,6 +27,13 @@ from conav_drake.control.state import CoNavBatch, CoNavState
 from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 
 HumanSource = Literal["truth", "belief"]
+
+
+def fast_world_stop() -> SafetyStopConfig:
+    """The stop as the fast world needs it: at 0.20 m, the paper's 0.25 m rule with a 5 cm margin,
+    since the fast world ends an episode as a contact loss the moment d_pr exceeds 0.25 m (a stop
+    at exactly 0.25 m could never act first); resume at 0.15 m after one tick."""
+    return SafetyStopConfig(stop_distance_m=0.20, resume_distance_m=0.15, resume_ticks=1)
 
 
 def _crowd(world, human_source: HumanSource, sensing_range_m: float):
@@ -195,3 +203,66 @@ class SafetyStack:
         self.policy.reset(done)
         if self.stop_layer is not None:
             self.stop_layer.reset(done)
+
+
+class SafetyLayerEnv:
+    """A vector env whose actions pass through the safety filter and/or stop before the world
+    steps: training with the safety layer in the loop (`conav train --filter --stop`), so the
+    policy learns to move within the limits it will be deployed with.
+
+    The policy's own actions stay what PPO scores; the layer is part of the environment. The
+    filter is stateless here (no warm start, fixed rho), so a resumed run gives the same bits as
+    an uninterrupted one; `state_dict` holds the rest (the last observation, the stop's memory).
+    """
+
+    def __init__(self, env, filter_config: SafetyFilterConfig | None = None,
+                 stop_config: SafetyStopConfig | None = None, human_source: HumanSource = "truth"):
+        if filter_config is None and stop_config is None:
+            raise ValueError("SafetyLayerEnv: give a filter_config, a stop_config or both")
+        self.env, self.world, self.num_envs = env, env.world, env.num_envs
+        for name in ("single_observation_space", "single_action_space", "observation_space", "action_space", "metadata"):
+            setattr(self, name, getattr(env, name))
+        self.filter_layer = None
+        if filter_config is not None:
+            stateless = dataclasses.replace(
+                filter_config, osqp=dataclasses.replace(filter_config.osqp, warm_starting=False, adaptive_rho=False)
+            )
+            self.filter_layer = FilterLayer(self.world, stateless, human_source)
+        self.stop_layer = StopLayer(self.world, stop_config) if stop_config is not None else None
+        self._observation: dict[str, np.ndarray] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        self._observation = observation
+        if self.stop_layer is not None:
+            self.stop_layer.reset(np.ones(self.num_envs, dtype=bool))
+        return observation, info
+
+    def step(self, actions):
+        if self._observation is None:
+            raise RuntimeError("SafetyLayerEnv: call reset() before step()")
+        commands = np.asarray(actions, dtype=float)
+        if self.filter_layer is not None:
+            commands = self.filter_layer(self._observation, commands)
+        if self.stop_layer is not None:
+            commands = self.stop_layer(commands)
+        observation, reward, terminated, truncated, info = self.env.step(commands)
+        if self.stop_layer is not None:
+            self.stop_layer.reset(terminated | truncated)
+        self._observation = observation
+        info["safe_action"] = commands
+        return observation, reward, terminated, truncated, info
+
+    def state_dict(self) -> dict:
+        """Tensors only (the trainer's checkpoint is loaded with weights_only=True)."""
+        import torch
+
+        state = {"observation": {k: torch.from_numpy(np.array(v)) for k, v in (self._observation or {}).items()}}
+        if self.stop_layer is not None:
+            state["stop"] = torch.from_numpy(self.stop_layer.stop.memory())
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self._observation = {k: v.numpy().copy() for k, v in state["observation"].items()} or None
+        if self.stop_layer is not None:
+            self.stop_layer.stop.set_memory(state["stop"].numpy())

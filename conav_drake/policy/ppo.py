@@ -236,6 +236,8 @@ class PPOTrainer:
             "starts": self.starts,
             "episode_return": self.episode_return,
             "world": snapshot_object_state(self.env.world),
+            # A wrapper with state of its own (the safety layer in the loop) saves it too.
+            "env": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -248,6 +250,8 @@ class PPOTrainer:
         self.obs, self.hidden, self.starts = state["obs"], state["hidden"], state["starts"]
         self.episode_return = state["episode_return"]
         restore_object_state(self.env.world, state["world"])
+        if hasattr(self.env, "load_state_dict"):
+            self.env.load_state_dict(state["env"])
 
     @property
     def resume_path(self) -> Path:

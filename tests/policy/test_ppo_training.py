@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 import torch
 
+from conav_drake.control.safety_filter import SafetyFilterConfig
+from conav_drake.control.world_adapter import SafetyLayerEnv, fast_world_stop
 from conav_drake.policy.ppo import PPOConfig, PPOTrainer, make_network_for
 from conav_drake.world.config import scenario_config
 from conav_drake.world.envs import CoNavVectorEnv
@@ -12,22 +14,25 @@ TINY = {"edge_embedding_size": 8, "edge_rnn_size": 16, "attention_size": 8, "nod
         "node_rnn_size": 16, "head_size": 16}
 
 
-def make_trainer(out_dir, total_steps, variant="v1", humans=3, seed=0, **ppo):
+def make_trainer(out_dir, total_steps, variant="v1", humans=3, seed=0, safety_layer=False, **ppo):
     torch.manual_seed(seed)
     scenario = scenario_config("circle_crossing", humans=humans)
     config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, **ppo)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
+    if safety_layer:
+        env = SafetyLayerEnv(env, SafetyFilterConfig(), fast_world_stop())
     network = make_network_for(env, variant, TINY)
     return PPOTrainer(env, network, config, total_steps=total_steps, out_dir=out_dir)
 
 
-def test_resume_is_identical_to_an_uninterrupted_run(tmp_path):
-    straight = make_trainer(tmp_path / "a", total_steps=4 * 32)
+@pytest.mark.parametrize("safety_layer", [False, True], ids=["plain", "filter_and_stop_in_the_loop"])
+def test_resume_is_identical_to_an_uninterrupted_run(tmp_path, safety_layer):
+    straight = make_trainer(tmp_path / "a", total_steps=4 * 32, safety_layer=safety_layer)
     straight.train(progress=False)
 
-    first = make_trainer(tmp_path / "b", total_steps=4 * 32)
+    first = make_trainer(tmp_path / "b", total_steps=4 * 32, safety_layer=safety_layer)
     first.train(progress=False, stop_after_updates=2)  # stop half way, as if killed after a checkpoint
-    resumed = make_trainer(tmp_path / "b", total_steps=4 * 32, seed=0)
+    resumed = make_trainer(tmp_path / "b", total_steps=4 * 32, seed=0, safety_layer=safety_layer)
     assert resumed.resume()
     assert resumed.update == 2
     resumed.train(progress=False)
