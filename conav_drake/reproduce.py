@@ -40,8 +40,10 @@ PAPER_ROWS = [
 CELLS = {
     1: [("dsrnn", "circle_crossing", h) for h in (5, 10, 17)] + [("v1", "circle_crossing", h) for h in (5, 10, 17)],
     # Table 2's scenes: SOADRL's (its baseline) static obstacles among crossing humans, i.e. the
-    # ward hall with furniture; V1, blind to the map, measures what V2's lidar edge adds.
-    2: [("v1", "ward_crossing", h) for h in (5, 10)] + [("v2", "ward_crossing", h) for h in (5, 10)],
+    # ward hall with furniture; V1, blind to the map, measures what V2's lidar edge adds. V2 in
+    # the corridor too, the issue's scene, which defeats even the privileged teacher (docs/world.md).
+    2: [("v1", "ward_crossing", h) for h in (5, 10)] + [("v2", "ward_crossing", h) for h in (5, 10)]
+    + [("v2", "hospital_corridor", h) for h in (5, 10)],
 }
 PATIENT_MODELS = ("coupled", "paper")
 CROWD_SETTINGS = {"reacts": True, "ignores": False}
@@ -126,10 +128,10 @@ def _pct(value) -> str:
 
 def markdown_table(rows: list[dict]) -> str:
     header = (
-        "| model | humans | patient | crowd | episodes | success % | dyn. collision % | static collision % "
+        "| model | scenario | humans | patient | crowd | episodes | success % | dyn. collision % | static collision % "
         "| contact loss % | timeout % | nav time s |"
     )
-    lines = [header, "|" + "---|" * 11]
+    lines = [header, "|" + "---|" * 12]
     for r in rows:
         nav = r["nav_time_s"]
         nav_text = "NA" if nav is None or (isinstance(nav, float) and math.isnan(nav)) else f"{nav:.2f}"
@@ -139,7 +141,7 @@ def markdown_table(rows: list[dict]) -> str:
         else:
             success = _pct(r["success"])
         lines.append(
-            f"| {r['model']} | {r['humans']} | {r['patient_model']} | {r['crowd']} | {r['episodes']} | {success} | "
+            f"| {r['model']} | {r.get('scenario', 'paper')} | {r['humans']} | {r['patient_model']} | {r['crowd']} | {r['episodes']} | {success} | "
             f"{_pct(r['collision_dynamic'])} | {_pct(r['collision_static'])} | {_pct(r['contact_loss'])} | "
             f"{_pct(r['timeout'])} | {nav_text} |"
         )
