@@ -66,6 +66,14 @@ class UNetLegDetector:
         self._torch = torch
         self._angles = lidar.angles
         self._centres = grid.cell_centres()
+        # Constant per detector: the cell centres padded by one cell (the 3x3 centroid window).
+        self._padded_centres = np.pad(self._centres, ((1, 1), (1, 1), (0, 0)), mode="edge")
+        self._window = tuple(np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))
+        # The network as a flat list of the same aten calls (eval mode): the module tree's Python
+        # dispatch costs about as much as the convolutions for one 80x80 scan, the results are identical.
+        from conav_drake.perception.unet import UNet, inference_forward
+
+        self._forward = inference_forward(model) if isinstance(model, UNet) else model
 
     @classmethod
     def from_file(cls, path: str | Path, lidar: LidarModel | None = None, min_score: float = 0.05) -> UNetLegDetector:
@@ -83,28 +91,36 @@ class UNetLegDetector:
         images = scans_to_grid(ranges, self._angles, self.grid, self.lidar.range_max_m)
         torch = self._torch
         with torch.inference_mode():
-            logits = self.model(torch.from_numpy(images[:, None]))
+            logits = self._forward(torch.from_numpy(images[:, None]))
             return torch.sigmoid(logits).numpy()
 
     def detect(self, ranges) -> list[Detections]:
         probabilities = self.probabilities(ranges)
         if not probabilities.any():
             return [Detections.empty() for _ in range(probabilities.shape[0])]
-        torch = self._torch
-        p = torch.from_numpy(probabilities)[:, None]
-        peaks = (p == torch.nn.functional.max_pool2d(p, 5, stride=1, padding=2)) & (p >= self.min_score)
+        peaks = (probabilities == _max_filter_5x5(probabilities)) & (probabilities >= self.min_score)
         padded = np.pad(probabilities, ((0, 0), (1, 1), (1, 1)))
-        centres = np.pad(self._centres, ((1, 1), (1, 1), (0, 0)), mode="edge")
+        centres = self._padded_centres
+        dr, dc = self._window
         results = []
-        for scan, peak in enumerate(peaks[:, 0].numpy()):
+        for scan, peak in enumerate(peaks):
             rows, cols = np.nonzero(peak)
             # 3x3 window around each peak (in padded coordinates the peak is at +1).
-            dr, dc = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
             r, c = rows[:, None, None] + dr, cols[:, None, None] + dc
             weight = padded[scan, r, c]
             position = np.sum(weight[..., None] * centres[r, c], axis=(1, 2)) / np.sum(weight, axis=(1, 2))[:, None]
             results.append(Detections(position, probabilities[scan, rows, cols].astype(float)))
         return results
+
+
+def _max_filter_5x5(images: np.ndarray) -> np.ndarray:
+    """(B, H, W) maximum over each cell's 5x5 neighbourhood (cells outside the image ignored): the
+    same as torch's max_pool2d(5, stride 1, padding 2), separably in numpy (a max is exact)."""
+    padded = np.pad(images, ((0, 0), (2, 2), (2, 2)), constant_values=-np.inf)
+    rows = images.shape[1]
+    columns = np.maximum.reduce([padded[:, i : i + rows] for i in range(5)])
+    cols = images.shape[2]
+    return np.maximum.reduce([columns[:, :, j : j + cols] for j in range(5)])
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ measurement re-initialises it with the velocity unknown.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,7 +55,38 @@ class GaitEkfConfig:
     @property
     def gate(self) -> float:
         """NIS threshold of a 2-D measurement."""
-        return float(chi2.ppf(self.gate_probability, 2))
+        return _chi2_gate(self.gate_probability)
+
+
+@functools.lru_cache(maxsize=64)
+def _chi2_gate(probability: float) -> float:
+    # scipy's ppf costs ~40 us and the tracker asks for the gate every scan.
+    return float(chi2.ppf(probability, 2))
+
+
+# The noise matrices depend only on the config and dt: built once (read-only), not every scan.
+@functools.lru_cache(maxsize=64)
+def _constant_velocity(dt: float) -> np.ndarray:
+    matrix = np.block([[np.eye(2), dt * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
+    matrix.setflags(write=False)
+    return matrix
+
+
+@functools.lru_cache(maxsize=64)
+def _odometry_noise(translation_std_m: float, rotation_std_rad: float) -> np.ndarray:
+    matrix = np.diag([translation_std_m**2] * 2 + [rotation_std_rad**2])
+    matrix.setflags(write=False)
+    return matrix
+
+
+@functools.lru_cache(maxsize=64)
+def _process_noise(acceleration_std_mps2: float, dt: float) -> np.ndarray:
+    # Continuous white-noise acceleration per axis (Bar-Shalom et al., Sec. 6.2); it is isotropic,
+    # so the frame rotation leaves it unchanged.
+    q = acceleration_std_mps2**2
+    matrix = np.kron(q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]), np.eye(2))
+    matrix.setflags(write=False)
+    return matrix
 
 
 def _rotation(angle: float) -> np.ndarray:
@@ -68,8 +100,11 @@ def propagate(state: np.ndarray, dt: float, odometry: np.ndarray):
     p, v = state[:2], state[2:]
     moved = p + v * dt - odometry[:2]
     new_state = np.concatenate([rotate @ moved, rotate @ v])
-    constant_velocity = np.block([[np.eye(2), dt * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
-    state_jacobian = np.kron(np.eye(2), rotate) @ constant_velocity
+    # kron(I2, R) written out: the same products (1 * R, 0 * R), so the same bits, at a tenth of the cost.
+    block_rotate = np.empty((4, 4))
+    block_rotate[:2, :2] = block_rotate[2:, 2:] = rotate
+    block_rotate[:2, 2:] = block_rotate[2:, :2] = 0.0 * rotate
+    state_jacobian = block_rotate @ _constant_velocity(dt)
     # d/dtheta R(-theta) = -R'(-theta).
     a = -odometry[2]
     d_rotate = -np.array([[-np.sin(a), -np.cos(a)], [np.cos(a), -np.sin(a)]])
@@ -127,11 +162,8 @@ class GaitEkf:
             return
         c = self.config
         self.state, jacobian, odometry_jacobian = propagate(self.state, dt, odometry)
-        odometry_noise = np.diag([c.odometry_translation_std_m**2] * 2 + [c.odometry_rotation_std_rad**2])
-        # Continuous white-noise acceleration per axis (Bar-Shalom et al., Sec. 6.2); it is isotropic,
-        # so the frame rotation leaves it unchanged.
-        q = c.acceleration_std_mps2**2
-        process = np.kron(q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]), np.eye(2))
+        odometry_noise = _odometry_noise(c.odometry_translation_std_m, c.odometry_rotation_std_rad)
+        process = _process_noise(c.acceleration_std_mps2, dt)
         self.covariance = (jacobian @ self.covariance @ jacobian.T + process
                            + odometry_jacobian @ odometry_noise @ odometry_jacobian.T)
 

@@ -79,6 +79,15 @@ class PatientEstimate:
         return self.status != "no patient"
 
 
+@functools.lru_cache(maxsize=None)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.triu_indices(n, 1), read-only and built once per leg count (it is asked every scan)."""
+    i, j = np.triu_indices(n, 1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
 def legs_in_robot_frame(positions_lidar: np.ndarray, mount=REAR_MOUNT) -> np.ndarray:
     """Eq. 2: leg positions (n, 2) from the lidar frame {L} into the robot frame {R}."""
     positions_lidar = np.asarray(positions_lidar, dtype=float).reshape(-1, 2)
@@ -95,7 +104,7 @@ class PatientTracker:
     def _candidates(self, legs: np.ndarray):
         """(positions (c, 2), stds (c,), members (c, 2) leg indices, -1 for none); pairs first."""
         n = legs.shape[0]
-        i, j = np.triu_indices(n, 1)
+        i, j = _pairs(n)
         separation = np.linalg.norm(legs[i] - legs[j], axis=1)
         ok = (separation >= self.config.min_leg_separation_m) & (separation <= self.config.max_leg_separation_m)
         pairs = np.stack([i[ok], j[ok]], -1)

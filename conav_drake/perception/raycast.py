@@ -199,3 +199,81 @@ def cast_rays(
     if return_hits:
         return RayHits(ranges=ranges, hit_index=hit_index)
     return ranges
+
+
+# Beams within this many beam spacings of a circle's angular extent are tested exactly; farther
+# ones provably miss it (the margin dwarfs the rounding of the tangent test).
+_CULL_MARGIN_BEAMS = 2.0
+
+
+def cast_rays_culled(
+    origin,
+    heading: float,
+    angles: np.ndarray,
+    circles: np.ndarray,
+    segments: np.ndarray,
+    range_min: float = 0.0,
+    max_range: float = 10.0,
+) -> np.ndarray:
+    """`cast_rays` for one sensor, ranges (K,), testing each circle only against the beams near it.
+
+    A circle at distance D subtends +-asin(r / D) and one beyond max_range + r is never reached, so
+    the dense (K, M) intersection test is done only for those (beam, circle) pairs, with the same
+    floating-point operations as `cast_rays`: the ranges are bit-identical (tested). Segments (few:
+    boxes and walls) are tested densely as there. `angles` must be ascending (a scanner's beams).
+    """
+    origin = np.asarray(origin, dtype=float).reshape(1, 2)
+    angles = np.asarray(angles, dtype=float)
+    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+    segments = np.asarray(segments, dtype=float).reshape(-1, 4)
+    if not (0.0 <= range_min < max_range and np.isfinite(max_range)):
+        raise ConfigError(f"range_min, max_range: need 0 <= range_min < max_range < inf, got {range_min}, {max_range}")
+    if np.any(circles[:, 2] < 0.0):
+        raise ConfigError("circles: radius (column 2) must be >= 0 for valid circles")
+    world_angles = np.asarray(heading, dtype=float).reshape(1)[:, None] + angles[None, :]
+    directions = np.stack([np.cos(world_angles), np.sin(world_angles)], axis=-1)  # (1, K, 2)
+    nearest = np.full(angles.size, np.inf)
+
+    offset = origin - circles[:, 0:2]  # (M, 2), as in _circle_distances
+    distance = np.hypot(offset[:, 0], offset[:, 1])
+    # Conservative reach test: a hit is at t >= D - r (the 1e-6 m slack covers rounding).
+    reachable = distance - circles[:, 2] <= max_range + 1e-6
+    if np.any(reachable):
+        spacing = float(np.max(np.diff(angles))) if angles.size > 1 else np.pi
+        index = np.flatnonzero(reachable)
+        radius = circles[index, 2]
+        inside = distance[index] <= radius * (1.0 + 1e-9) + 1e-12
+        half_width = np.arcsin(np.minimum(radius / np.maximum(distance[index], 1e-300), 1.0))
+        half_width = half_width + _CULL_MARGIN_BEAMS * spacing
+        everywhere = inside | (half_width >= np.pi / 2)  # a near circle: test every beam
+        # Bearing relative to the sensor's x axis, wrapped to [-pi, pi); its beam window is also
+        # looked up shifted by +-2 pi (disjoint copies, since the window is narrower than pi).
+        bearing = np.arctan2(-offset[index, 1], -offset[index, 0]) - float(heading)
+        bearing = np.mod(bearing + np.pi, 2 * np.pi) - np.pi
+        centres = bearing[:, None] + np.array([-2 * np.pi, 0.0, 2 * np.pi])  # (M', 3)
+        low = np.searchsorted(angles, centres - half_width[:, None], side="left")
+        high = np.searchsorted(angles, centres + half_width[:, None], side="right")
+        low[everywhere] = [0, 0, 0]
+        high[everywhere] = [0, angles.size, 0]
+        counts = np.maximum(high - low, 0).ravel()
+        owner = index[np.repeat(np.arange(index.size), 3)]
+        owner = np.repeat(owner, counts)
+        starts = np.cumsum(counts) - counts
+        beam = np.arange(counts.sum()) + np.repeat(low.ravel() - starts, counts)
+        if beam.size:
+            # The same operations as _circle_distances, on the (beam, circle) pairs only.
+            picked = circles[None, owner]  # (1, P, 3)
+            pair_offset = offset[None, owner]  # (1, P, 2)
+            half_b = np.einsum("bpd,bpd->bp", directions[:, beam], pair_offset)
+            c_term = np.sum(pair_offset**2, axis=-1) - picked[:, :, 2] ** 2
+            discriminant = half_b**2 - c_term
+            root = np.sqrt(np.maximum(discriminant, 0.0))
+            near, far = -half_b - root, -half_b + root
+            t = np.where(near >= 0.0, near, far)
+            valid = (discriminant >= 0.0) & (t >= 0.0)
+            np.minimum.at(nearest, beam, np.where(valid, t, np.inf)[0])
+    if segments.shape[0]:
+        per_segment = _segment_distances(origin, directions, segments[None], np.ones((1, segments.shape[0]), dtype=bool))
+        nearest = np.minimum(nearest, per_segment[0].min(axis=-1))
+    hit = nearest <= max_range
+    return np.where(hit, np.maximum(nearest, range_min), max_range)

@@ -19,6 +19,7 @@ ground-truth detection; the label image marks the cells within the leg's radius 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,6 +136,21 @@ def gait_leg_offsets(steps: np.ndarray, step_length: np.ndarray) -> np.ndarray:
     swing = np.clip(phase - 1.0, 0.0, 1.0)
     length = np.asarray(step_length, dtype=float)[..., None]
     return np.where(stance, length * (0.5 - phase), length * (-0.5 + 0.5 * (1.0 - np.cos(np.pi * swing))))
+
+
+def gait_leg_offsets_one(steps: float, step_length: float) -> tuple[float, float]:
+    """`gait_leg_offsets` of one walker in plain floats: the same operations, so the same bits
+    (tests/perception/test_fast_paths.py), without numpy's per-call cost. The Drake patient's hip
+    targets need it at every plant step."""
+    offsets = []
+    for leg in (0.0, 1.0):
+        phase = (steps + leg) % 2.0  # Python's float % is numpy's mod (fmod, then the divisor's sign)
+        if phase < 1.0:
+            offsets.append(step_length * (0.5 - phase))
+        else:
+            swing = min(max(phase - 1.0, 0.0), 1.0)
+            offsets.append(step_length * (-0.5 + 0.5 * (1.0 - math.cos(math.pi * swing))))
+    return offsets[0], offsets[1]
 
 
 def _walker_legs(pelvis, heading, speed, steps, cadence_hz, hip_half_width):

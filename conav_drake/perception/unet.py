@@ -80,6 +80,52 @@ class UNet(nn.Module):
         return self.head(x)[:, 0]
 
 
+def inference_forward(model: UNet):
+    """`model.forward` in eval mode as a flat sequence of the same torch functional calls.
+
+    For one small scan the nn.Module dispatch (about 50 module calls) costs as much as the
+    convolutions; this skips it. Same ops, same arguments, so the output is bit-identical to
+    `model(image)` (tests/perception/test_fast_paths.py checks it). Reads the weights live, so it
+    follows the model's parameters; valid in eval mode only (batch norm uses running statistics).
+    """
+    F = nn.functional
+
+    def conv(layer: nn.Conv2d, x):
+        return F.conv2d(x, layer.weight, layer.bias, layer.stride, layer.padding, layer.dilation, layer.groups)
+
+    def block(sequence: nn.Sequential, x):
+        conv1, bn1, _, conv2, bn2, _ = sequence
+        for c, bn in ((conv1, bn1), (conv2, bn2)):
+            x = F.batch_norm(conv(c, x), bn.running_mean, bn.running_var, bn.weight, bn.bias, False, 0.0, bn.eps)
+            x = F.relu(x, inplace=True)
+        return x
+
+    factor = 2**model.config.depth
+
+    def pool(x):
+        # MaxPool2d(2) as the maximum of the four strided quarters: exact, and ~4x faster than
+        # max_pool2d's kernel (which also computes indices) for these small maps.
+        return torch.maximum(torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2]),
+                             torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+    def forward(image: torch.Tensor) -> torch.Tensor:
+        if model.training:
+            raise ConfigError("inference_forward: the model must be in eval mode")
+        if image.shape[-1] % factor or image.shape[-2] % factor:
+            raise ConfigError(f"UNet input: height and width must be multiples of {factor}, got {tuple(image.shape[-2:])}")
+        skips = []
+        x = image
+        for level, encoder in enumerate(model.encoders):
+            x = block(encoder, x if level == 0 else pool(x))
+            skips.append(x)
+        for up, decoder, skip in zip(model.upsamplers, model.decoders, reversed(skips[:-1])):
+            upsampled = F.conv_transpose2d(x, up.weight, up.bias, up.stride, up.padding, up.output_padding, up.groups, up.dilation)
+            x = block(decoder, torch.cat([upsampled, skip], dim=1))
+        return conv(model.head, x)[:, 0]
+
+    return forward
+
+
 def save_unet(model: UNet, path: str | Path, metadata: dict) -> None:
     """Writes the weights as safetensors and `path` with .json: architecture + training metadata."""
     from safetensors.torch import save_file

@@ -1,7 +1,7 @@
 """CrowdGenerator: the fast world's crowd moving pedestrians through the Drake scene.
 
 The crowd model is the fast world's own (`CoNavWorld.crowd_velocities`, ORCA or social force,
-with its goal changes), run on a one-episode world kept in this system's abstract state. Every
+with its goal changes), run on a one-episode world loaded from this system's (numeric) state. Every
 control tick (dt, 0.25 s) it integrates the last velocities (paper Eq. 8), draws new goals where
 the world would, reads the robot and the patient from the input ports (they matter when humans
 react to the robot) and picks the next velocities. Between ticks a pedestrian moves at its
@@ -47,6 +47,7 @@ from pydrake.systems.framework import LeafSystem
 
 from conav_drake import platform
 from conav_drake.perception.synthetic import gait_leg_offsets
+from conav_drake.systems.rng_state import load_rng, rng_to_vector
 from conav_drake.world.world import CoNavWorld
 
 HUMAN_HEIGHT_M = 1.75
@@ -78,6 +79,7 @@ class CrowdGenerator(LeafSystem):
         self._radius = world.human_radius[0].copy()
         self._source_id = scene_graph.RegisterSource("crowd")
         self._frames = self._register_geometry(scene_graph, plant)
+        self._scratch_pose = RigidTransform()
 
         self.DeclareVectorInputPort("robot_state", 4)
         self.DeclareVectorInputPort("patient_state", 4)
@@ -88,7 +90,9 @@ class CrowdGenerator(LeafSystem):
         initial = np.concatenate([world.human_position[0].ravel(), world.human_velocity[0].ravel(),
                                   world.human_goal[0].ravel(), world.steps[:1].astype(float)])
         self._crowd = self.DeclareDiscreteState(initial)
-        self._rng = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(world.rng)))
+        # The goal-draw RNG's state is numeric (rng_state): Drake deep-copies abstract state per update.
+        self._rng = self.DeclareDiscreteState(rng_to_vector(world.rng))
+        self._scratch_rng = copy.deepcopy(world.rng)  # a calculator: loaded from the context each tick
         # Last tick: time, and per human the distance walked (sets the gait phase).
         self._tick_time = self.DeclareDiscreteState(1)
         self._walked = self.DeclareDiscreteState(n)
@@ -133,8 +137,8 @@ class CrowdGenerator(LeafSystem):
 
     def world(self, context) -> CoNavWorld:
         """The fast world loaded with this context's crowd (a scratch object: read it at once)."""
-        rng = context.get_abstract_state(int(self._rng)).get_value()
-        return self._load(context.get_discrete_state(self._crowd).get_value(), copy.deepcopy(rng))
+        rng = load_rng(context.get_discrete_state(self._rng).get_value())
+        return self._load(context.get_discrete_state(self._crowd).get_value(), rng)
 
     # --------------------------------------------------------------------------- geometry
     def _register_geometry(self, scene_graph: SceneGraph, plant) -> list[tuple]:
@@ -171,7 +175,8 @@ class CrowdGenerator(LeafSystem):
 
     # ------------------------------------------------------------------------------ update
     def _tick(self, context, state) -> None:
-        rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
+        stored_rng = state.get_mutable_discrete_state(self._rng)
+        rng = load_rng(stored_rng.get_value(), self._scratch_rng)
         crowd = state.get_mutable_discrete_state(self._crowd)
         world = self._load(crowd.get_value(), rng)
         dt = self._dt
@@ -189,6 +194,7 @@ class CrowdGenerator(LeafSystem):
         crowd.set_value(np.concatenate([world.human_position[0].ravel(), world.human_velocity[0].ravel(),
                                         world.human_goal[0].ravel(), world.steps[:1].astype(float)]))
         state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
+        stored_rng.set_value(rng_to_vector(world.rng))
 
     def _sample_pose_time(self, context, discrete_state) -> None:
         discrete_state.get_mutable_vector(int(self._pose_time)).SetFromVector([context.get_time()])
@@ -213,17 +219,23 @@ class CrowdGenerator(LeafSystem):
         speed = np.linalg.norm(velocity, axis=-1)
         heading = np.arctan2(velocity[:, 1], velocity[:, 0])
         offsets = gait_leg_offsets(walked / STEP_LENGTH_M, np.where(speed > 0.05, STEP_LENGTH_M, 0.0))
+        # All humans' legs at once (the same elementwise operations as one human at a time, so the
+        # same bits); SceneGraph pulls this at every pose sample.
+        forward = np.stack([np.cos(heading), np.sin(heading)], axis=-1)  # (N, 2)
+        left = np.stack([-forward[:, 1], forward[:, 0]], axis=-1)
+        # The leg offset at the hip scales down to where the lidar cuts the leg.
+        along = offsets * (1.0 - platform.LIDAR_HEIGHT_M / platform.PATIENT_HIP_HEIGHT_M)  # (N, 2)
+        xyz = np.zeros((len(self._frames), 3, 3))
+        xyz[:, 0, :2] = position
+        for j, sign in enumerate((1.0, -1.0)):
+            side = platform.PATIENT_HIP_HALF_WIDTH_M * sign
+            xyz[:, 1 + j, :2] = position + along[:, j, None] * forward + side * left
         for i, frames in enumerate(self._frames):
             if not self._present[i]:
                 for frame in frames:
                     poses.set_value(frame, _HIDDEN)
                 continue
-            poses.set_value(frames[0], RigidTransform([*position[i], 0.0]))
-            forward = np.array([np.cos(heading[i]), np.sin(heading[i])])
-            left = np.array([-forward[1], forward[0]])
-            for j, frame in enumerate(frames[1:]):
-                side = platform.PATIENT_HIP_HALF_WIDTH_M * (1.0 if j == 0 else -1.0)
-                # The leg offset at the hip scales down to where the lidar cuts the leg.
-                along = offsets[i, j] * (1.0 - platform.LIDAR_HEIGHT_M / platform.PATIENT_HIP_HEIGHT_M)
-                xy = position[i] + along * forward + side * left
-                poses.set_value(frame, RigidTransform([*xy, 0.0]))
+            for k, frame in enumerate(frames):
+                # set_value copies the pose: one scratch transform, moved, is 4x cheaper than a new one.
+                self._scratch_pose.set_translation(xyz[i, k])
+                poses.set_value(frame, self._scratch_pose)

@@ -112,9 +112,12 @@ class EpisodeMonitor(LeafSystem):
     def simulator_monitor(self):
         """A monitor for `Simulator.set_monitor`: terminates once the outcome is decided."""
 
+        outcome = self._outcome
+
         def monitor(root_context):
+            # Called after every simulator step: the cheap numeric check first.
             context = self.GetMyContextFromRoot(root_context)
-            if self.outcome_name(context) != "running":
+            if context.get_discrete_state(outcome).get_value()[0] != RUNNING:
                 return EventStatus.ReachedTermination(self, f"episode ended: {self.outcome_name(context)}")
             return EventStatus.Succeeded()
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from conav_drake import platform
@@ -34,6 +33,31 @@ from conav_drake.world.world import rotate
 STATUS_CODES = {"no patient": 0.0, "tracking": 1.0, "coasting": 2.0}
 
 
+_TRACK_SIZE = 22  # EKF state (4), covariance (16), time since update, last NIS; NaN for None
+
+
+def _track_vector(tracker: PatientTracker) -> np.ndarray:
+    ekf = tracker.ekf
+    vector = np.full(_TRACK_SIZE, np.nan)
+    if ekf.state is not None:
+        vector[:4] = ekf.state
+        vector[4:20] = ekf.covariance.ravel()
+    vector[20] = ekf.time_since_update_s
+    if ekf.last_nis is not None:
+        vector[21] = ekf.last_nis
+    return vector
+
+
+def _load_track(vector: np.ndarray, tracker: PatientTracker) -> PatientTracker:
+    ekf = tracker.ekf
+    tracked = not math.isnan(vector[0])
+    ekf.state = vector[:4].copy() if tracked else None
+    ekf.covariance = vector[4:20].reshape(4, 4).copy() if tracked else None
+    ekf.time_since_update_s = float(vector[20])
+    ekf.last_nis = None if math.isnan(vector[21]) else float(vector[21])
+    return tracker
+
+
 class GaitEkf(LeafSystem):
     def __init__(self, period_s: float, offset_s: float = 0.0, config: PatientTrackerConfig | None = None, max_legs: int = 16):
         super().__init__()
@@ -42,7 +66,10 @@ class GaitEkf(LeafSystem):
         self._period = period_s
         self.DeclareVectorInputPort("detections", 3 * max_legs)
         self.DeclareVectorInputPort("base_state", 6)
-        self._tracker = self.DeclareAbstractState(AbstractValue.Make(PatientTracker(config or PatientTrackerConfig())))
+        # The tracker is a calculator; its memory (the EKF's state, covariance, time since the last
+        # update, last NIS) is numeric context state: Drake deep-copies abstract state per update.
+        self._tracker = PatientTracker(config or PatientTrackerConfig())
+        self._track = self.DeclareDiscreteState(_track_vector(self._tracker))
         self._estimate = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0, 0.0]))
         self._status = self.DeclareDiscreteState(np.array([0.0, np.inf]))
         # The base pose at the last scan, for the odometry increment (NaN: no scan yet).
@@ -54,7 +81,8 @@ class GaitEkf(LeafSystem):
 
     @timed
     def _tick(self, context, state) -> None:
-        tracker: PatientTracker = state.get_mutable_abstract_state(int(self._tracker)).get_value()
+        track = state.get_mutable_discrete_state(self._track)
+        tracker = _load_track(track.get_value(), self._tracker)
         slots = self.get_input_port(0).Eval(context).reshape(-1, 3)
         valid = np.all(np.isfinite(slots), axis=1)
         base = self.get_input_port(1).Eval(context)
@@ -68,6 +96,7 @@ class GaitEkf(LeafSystem):
             odometry = (0.0, 0.0, 0.0)
         last.set_value(pose)
         estimate = tracker.step(slots[valid, :2], slots[valid, 2], self._period, odometry)
+        track.set_value(_track_vector(tracker))
         if estimate.has_patient:
             hands_in_robot = estimate.position + np.array([platform.PATIENT_REACH_M, 0.0])
             hands = pose[:2] + rotate(np.array([pose[2]]), hands_in_robot)[0]

@@ -31,13 +31,20 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import InputPortIndex, LeafSystem
 
 from conav_drake import platform
-from conav_drake.perception.synthetic import gait_leg_offsets
-from conav_drake.robot import PatientModel, RobotModel, planar_pose
+from conav_drake.perception.synthetic import gait_leg_offsets_one
+from conav_drake.robot import PatientModel, RobotModel
+from conav_drake.systems.rng_state import load_rng, rng_to_vector
 from conav_drake.world.config import PatientConfig
 from conav_drake.world.patients import PatientState, patient_velocity
 
 STEP_LENGTH_M = 0.55  # a patient's short step (slower than the crowd's 0.65 m)
 YAW_GAIN_PER_S = 2.0
+
+
+def _yaw(pose: RigidTransform) -> float:
+    """planar_pose(pose)[2] without building the (x, y, yaw) array."""
+    matrix = pose.GetAsMatrix34()  # one call instead of rotation() then matrix()
+    return math.atan2(matrix[1, 0], matrix[0, 0])
 
 
 class PatientGait(LeafSystem):
@@ -57,9 +64,9 @@ class PatientGait(LeafSystem):
         self._config = config
         self._dt = dt
         self._handle = (robot.handle_frame.body().index(), robot.handle_frame.GetFixedPoseInBodyFrame())
-        self._base = robot.base_body.index()
+        self._base = int(robot.base_body.index())
         self._hands = (patient.hands_frame.body().index(), patient.hands_frame.GetFixedPoseInBodyFrame())
-        self._pelvis = patient.pelvis_body.index()
+        self._pelvis = int(patient.pelvis_body.index())
 
         self.DeclareVectorInputPort("robot_velocity", 2)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
@@ -67,7 +74,9 @@ class PatientGait(LeafSystem):
         template = PatientState.zeros(1, config)
         self._lag_shape = template.lagged_robot_velocity.shape
         self._memory = self.DeclareDiscreteState(np.zeros(template.lagged_robot_velocity.size + 1))
-        self._rng = self.DeclareAbstractState(AbstractValue.Make(np.random.default_rng(seed)))
+        # The RNG's state is numeric too (rng_state): Drake deep-copies abstract state per update.
+        self._rng = self.DeclareDiscreteState(rng_to_vector(np.random.default_rng(seed)))
+        self._scratch_rng = np.random.default_rng(seed)  # a calculator: loaded from the context each tick
         # Commanded hands velocity, distance walked at the last tick and that tick's time.
         self._velocity = self.DeclareDiscreteState(2)
         self._walked = self.DeclareDiscreteState(1)
@@ -88,7 +97,8 @@ class PatientGait(LeafSystem):
         handle = self._pose(poses, self._handle).translation()[:2]
         hands = self._pose(poses, self._hands).translation()[:2]
         robot_velocity = self.get_input_port(0).Eval(context)
-        rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
+        stored_rng = state.get_mutable_discrete_state(self._rng)
+        rng = load_rng(stored_rng.get_value(), self._scratch_rng)
         memory = state.get_mutable_discrete_state(self._memory)
         model_state = PatientState(memory.get_value()[:-1].reshape(self._lag_shape).copy(), memory.get_value()[-1:].copy())
         walked = state.get_mutable_discrete_state(self._walked)
@@ -98,25 +108,25 @@ class PatientGait(LeafSystem):
             self._config, model_state, rng, robot_velocity[None], hands[None], handle[None], self._dt
         )[0]
         memory.set_value(np.concatenate([model_state.lagged_robot_velocity.ravel(), model_state.stop_remaining_s]))
+        stored_rng.set_value(rng_to_vector(rng))
         state.get_mutable_discrete_state(self._velocity).set_value(velocity)
         state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
 
-    def _walked_now(self, context) -> float:
+    def _walked_now(self, context, speed: float) -> float:
         elapsed = context.get_time() - context.get_discrete_state(self._tick_time).get_value()[0]
-        speed = float(np.linalg.norm(context.get_discrete_state(self._velocity).get_value()))
         return float(context.get_discrete_state(self._walked).get_value()[0]) + speed * elapsed
 
     def _calc_desired_state(self, context, output) -> None:
+        # Evaluated at every plant step (it reads the poses): kept to the few operations it needs.
         poses = self.get_input_port(1).Eval(context)
-        heading = planar_pose(poses[int(self._base)])[2]
-        yaw = planar_pose(poses[int(self._pelvis)])[2]
+        heading = _yaw(poses[self._base])
+        yaw = _yaw(poses[self._pelvis])
         velocity = context.get_discrete_state(self._velocity).get_value()
         speed = float(np.linalg.norm(velocity))
         step = STEP_LENGTH_M if speed > 0.05 else 0.0
-        offsets = gait_leg_offsets(np.array(self._walked_now(context) / STEP_LENGTH_M), np.array(step))
-        hips = np.arctan2(offsets, platform.PATIENT_HIP_HEIGHT_M)
+        offsets = np.array(gait_leg_offsets_one(self._walked_now(context, speed) / STEP_LENGTH_M, step))
         # A foot ahead of the pelvis is a negative pitch about the patient's +y (left) axis.
-        hips = -hips
+        hips = -np.arctan2(offsets, platform.PATIENT_HIP_HEIGHT_M)
         yaw_error = math.remainder(heading - yaw, 2 * math.pi)
         # Hip rate targets are zero: the stiff PD tracks the slowly varying angle with a small lag.
         output.SetFromVector([0.0, 0.0, 0.0, hips[0], hips[1], velocity[0], velocity[1], YAW_GAIN_PER_S * yaw_error, 0.0, 0.0])

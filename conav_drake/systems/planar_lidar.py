@@ -1,9 +1,10 @@
 """PlanarLidar: a 2D scanner at a plant frame, scanning the scene's geometry at its height.
 
 Each period it slices the SceneGraph's proximity geometry at the lidar frame's height
-(`SceneSlicer`), casts the beams of its `LidarModel` with the shared ray caster and applies the
-model's error layer (noise, dropouts, mixed pixels). Ranges are held between scans (a real scanner
-publishes at a fixed rate), so downstream systems see a zero-order hold.
+(`SceneSlicer`), casts the beams of its `LidarModel` with the shared ray caster (its one-sensor
+form, `cast_rays_culled`) and applies the model's error layer (noise, dropouts, mixed pixels).
+Ranges are held between scans (a real scanner publishes at a fixed rate), so downstream systems
+see a zero-order hold.
 
 Ports
 - input  `geometry_query`: SceneGraph's query object
@@ -23,8 +24,9 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import LeafSystem
 
 from conav_drake.perception.lidar import LidarModel
-from conav_drake.perception.raycast import cast_rays
+from conav_drake.perception.raycast import cast_rays_culled
 from conav_drake.robot import planar_pose
+from conav_drake.systems.rng_state import load_rng, rng_to_vector
 from conav_drake.systems.scene_slice import SceneSlicer, collision_geometries_of
 from conav_drake.systems.timing import timed
 
@@ -57,7 +59,9 @@ class PlanarLidar(LeafSystem):
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._ranges = self.DeclareDiscreteState(np.full(beams, self._model.range_max_m))
         self._pose = self.DeclareDiscreteState(3)
-        self._rng = self.DeclareAbstractState(AbstractValue.Make(np.random.default_rng(seed)))
+        # The noise RNG's state is numeric (rng_state): Drake deep-copies abstract state per update.
+        self._rng = self.DeclareDiscreteState(rng_to_vector(np.random.default_rng(seed)))
+        self._scratch_rng = np.random.default_rng(seed)  # a calculator: loaded from the context each scan
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._scan)
         self.DeclareForcedUnrestrictedUpdateEvent(self._scan)  # ExecuteForcedEvents: scan now
         self.DeclareStateOutputPort("ranges", self._ranges)
@@ -82,18 +86,17 @@ class PlanarLidar(LeafSystem):
         X_WL = self.lidar_pose_in_world(context)
         pose = planar_pose(X_WL)  # (x, y, yaw) in the scan plane
         section = self._slicer.slice(query, X_WL.translation()[2])
-        ranges = cast_rays(
-            pose[None, :2],
-            pose[2:],
-            self._angles,
-            circles=section.circles[None],
-            segments=section.segments[None],
-            range_min=self._model.range_min_m,
-            max_range=self._model.range_max_m,
-        )[0]
+        # One sensor: the culled caster tests each circle only against the beams near it (the
+        # same ranges as cast_rays, bit for bit, at a fraction of the dense K x M test).
+        ranges = cast_rays_culled(
+            pose[:2], pose[2], self._angles, section.circles, section.segments,
+            range_min=self._model.range_min_m, max_range=self._model.range_max_m,
+        )
         if self._noisy:
-            rng = state.get_mutable_abstract_state(int(self._rng)).get_value()
+            stored = state.get_mutable_discrete_state(self._rng)
+            rng = load_rng(stored.get_value(), self._scratch_rng)
             ranges = self._model.corrupt(ranges, rng)
+            stored.set_value(rng_to_vector(rng))
         state.get_mutable_discrete_state(self._ranges).SetFromVector(ranges)
         state.get_mutable_discrete_state(self._pose).SetFromVector(pose)
 

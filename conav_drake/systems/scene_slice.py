@@ -63,28 +63,41 @@ class SceneSlicer:
                     f"geometry {name!r}: a planar lidar can slice Cylinder, Capsule, Sphere, Box and "
                     f"HalfSpace shapes, not {type(shape).__name__}"
                 )
+        # The round shapes as arrays, for the vectorised slice.
+        codes = {"cylinder": 0, "capsule": 1, "sphere": 2}
+        self._round_ids = [geometry_id for geometry_id, *_ in self._round]
+        self._round_radius = np.array([radius for _, radius, _, _ in self._round], dtype=float)
+        self._round_half_length = np.array([half for _, _, half, _ in self._round], dtype=float)
+        self._round_kind = np.array([codes[kind] for *_, kind in self._round], dtype=int)
 
     def slice(self, query: QueryObject, height: float) -> PlaneSlice:
-        circles = []
-        for geometry_id, radius, half_length, kind in self._round:
-            pose = query.GetPoseInWorld(geometry_id)
-            centre = pose.translation()
-            axis = pose.rotation().col(2)
-            if kind == "sphere":
-                dz = height - centre[2]
-                if abs(dz) < radius:
-                    circles.append((centre[0], centre[1], math.sqrt(radius**2 - dz**2)))
-                continue
-            if abs(axis[2]) < 1e-9:
-                continue  # a lying cylinder is parallel to the plane: not a leg, not sliced
-            s = (height - centre[2]) / axis[2]  # where the axis meets the plane
-            point = centre + s * axis
-            if abs(s) <= half_length:
-                circles.append((point[0], point[1], radius))
-            elif kind == "capsule" and abs(s) < half_length + radius:
-                # In a cap: the section of the cap's sphere, measured along the axis.
-                beyond = abs(s) - half_length
-                circles.append((point[0], point[1], math.sqrt(max(radius**2 - beyond**2, 0.0))))
+        # All round shapes at once: the same per-shape arithmetic as one at a time (so the same
+        # bits), without a Python branch per shape per scan.
+        ids, radius, half_length, kind = self._round_ids, self._round_radius, self._round_half_length, self._round_kind
+        if ids:
+            poses = np.array([query.GetPoseInWorld(geometry_id).GetAsMatrix34() for geometry_id in ids])  # (G, 3, 4)
+            centre, axis = poses[:, :, 3], poses[:, :, 2]
+        else:
+            centre = axis = np.zeros((0, 3))
+        sphere = kind == 2
+        dz = height - centre[:, 2]
+        tilted = np.abs(axis[:, 2]) < 1e-9  # a lying cylinder is parallel to the plane: not sliced
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (height - centre[:, 2]) / axis[:, 2]  # where the axis meets the plane
+        point = centre + s[:, None] * axis
+        distance = np.abs(s)
+        beyond = distance - half_length
+        in_body = ~sphere & ~tilted & (distance <= half_length)
+        # In a cap: the section of the cap's sphere, measured along the axis.
+        in_cap = (kind == 1) & ~tilted & ~in_body & (distance < half_length + radius)
+        in_sphere = sphere & (np.abs(dz) < radius)
+        section = np.zeros_like(radius)
+        section[in_body] = radius[in_body]
+        section[in_cap] = np.sqrt(np.maximum(radius[in_cap] ** 2 - beyond[in_cap] ** 2, 0.0))
+        section[in_sphere] = np.sqrt(radius[in_sphere] ** 2 - dz[in_sphere] ** 2)
+        xy = np.where(sphere[:, None], centre[:, :2], point[:, :2])
+        cut = in_body | in_cap | in_sphere
+        circles = np.concatenate([xy[cut], section[cut, None]], axis=1)
         segments = []
         for geometry_id, half in self._boxes:
             pose = query.GetPoseInWorld(geometry_id)
@@ -99,6 +112,6 @@ class SceneSlicer:
             world = centre[:2] + corners @ rotation[:2, :2].T
             segments.extend(np.hstack([world, np.roll(world, -1, axis=0)]))
         return PlaneSlice(
-            circles=np.asarray(circles, dtype=float).reshape(-1, 3),
+            circles=circles.reshape(-1, 3),
             segments=np.asarray(segments, dtype=float).reshape(-1, 4),
         )

@@ -1,0 +1,102 @@
+"""Speed of the full closed-loop Drake diagram (issue #7); prints one JSON object.
+
+    OMP_NUM_THREADS=1 .venv/bin/python bench/diagram.py --policy v1 --humans 10 --episodes 3 --seed 0
+
+Runs seeded episodes with `run_episode` (plant, crowd, lidars, U-Net + EKF, policy, OSQP filter,
+stop) and reports the real-time factor over all of them (simulated seconds / wall seconds spent in
+`AdvanceTo`), the per-stage tick times (p50/p99 in ms, pooled over the episodes), a bound on the
+sensing-to-command chain (the sum of the stages' p99s: lidar -> detector -> EKF -> policy ->
+filter) and each episode's outcome, nav time and minimum human distance at full precision, so two
+versions of the code can be compared for identical results as well as speed. Timings depend on
+the machine's load: compare runs made back to back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+CHAIN = ("rear_lidar", "leg_detector", "gait_ekf", "conav_policy", "safety_filter")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", default="v1")
+    parser.add_argument("--scenario", default="circle_crossing")
+    parser.add_argument("--humans", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--detector", default="unet", choices=("unet", "classical"))
+    args = parser.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+    import dataclasses
+
+    import numpy as np
+    import torch
+
+    from conav_drake.diagram import load_diagram_config, run_episode
+
+    torch.set_num_threads(1)
+    config = load_diagram_config(policy=args.policy, scenario=args.scenario, humans=args.humans, detector=args.detector)
+    sim = wall = 0.0
+    stages: dict[str, list[float]] = {}
+    chain: list[float] = []
+    episodes = []
+    for k in range(args.episodes):
+        result = run_episode(dataclasses.replace(config, seed=args.seed + k))
+        m = result["metrics"]
+        sim += m["simulated_time_s"]
+        wall += m["wall_time_s"]
+        systems = result["built"].systems
+        for name, system in systems.items():
+            stages.setdefault(name, []).extend(getattr(system, "tick_seconds", ()))
+        chain.extend(_chain_seconds(systems, result["built"].world.config.dt_s, config.lidar_period_s))
+        episodes.append({"seed": args.seed + k, "outcome": m["outcome"], "nav_time_s": m["nav_time_s"],
+                         "min_human_distance_m": m["min_human_distance_m"], "path_length_m": m["path_length_m"],
+                         "filter_interventions": m["filter_interventions"],
+                         "real_time_factor": round(m["real_time_factor"], 2)})
+    latency = {
+        name: {"p50_ms": round(float(np.percentile(values, 50)) * 1e3, 3),
+               "p99_ms": round(float(np.percentile(values, 99)) * 1e3, 3), "ticks": len(values)}
+        for name, values in stages.items() if values
+    }
+    print(json.dumps({
+        "policy": args.policy, "scenario": args.scenario, "humans": args.humans, "detector": args.detector,
+        "simulated_s": round(sim, 3), "wall_s": round(wall, 3),
+        "real_time_factor": round(sim / wall, 2) if wall > 0 else None,
+        "latency_ms": latency,
+        # Per control tick: the scan it uses (rear lidar, detector, EKF) plus its policy and filter.
+        "chain_ms": {"p50_ms": round(float(np.percentile(chain, 50)) * 1e3, 3),
+                     "p99_ms": round(float(np.percentile(chain, 99)) * 1e3, 3), "ticks": len(chain)} if chain else None,
+        "chain_p99_sum_ms": round(sum(latency[n]["p99_ms"] for n in CHAIN if n in latency), 3),
+        "episodes": episodes,
+    }, indent=2))
+
+
+def _chain_seconds(systems: dict, dt: float, scan_period: float) -> list[float]:
+    """Wall time of the sensing-to-command chain per control tick of one episode.
+
+    Every stage ticks periodically from t = 0 (plus its 1 ms stage offset), so a stage's i-th
+    recorded tick is at i * period; control tick k (t = k dt) uses the latest rear scan at or before
+    t. A stage missing from the diagram (no filter, ground-truth perception) counts zero.
+    """
+    import math
+
+    ticks = {name: getattr(systems.get(name), "tick_seconds", []) for name in CHAIN}
+    if not ticks["conav_policy"]:
+        return []
+    out = []
+    for k, policy_seconds in enumerate(ticks["conav_policy"]):
+        scan = int(math.floor(k * dt / scan_period + 1e-9))
+        total = policy_seconds
+        for name in ("rear_lidar", "leg_detector", "gait_ekf"):
+            total += ticks[name][scan] if scan < len(ticks[name]) else 0.0
+        total += ticks["safety_filter"][k] if k < len(ticks["safety_filter"]) else 0.0
+        out.append(total)
+    return out
+
+
+if __name__ == "__main__":
+    main()
