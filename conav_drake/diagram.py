@@ -30,7 +30,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, VectorLogSink
 
-from conav_drake.config import ConfigError
+from conav_drake.config import ConfigError, check_range
 from conav_drake.robot import (
     ActuationConfig,
     add_patient,
@@ -70,6 +70,15 @@ class CoNavDiagramConfig:
     # with these values, docs/diagram.md).
     ekf_acceleration_std_mps2: float = 0.5
     ekf_midpoint_std_m: float = 0.03
+    # The U-Net runs on the grid's cells with x in [0, detector_crop_x_m) and |y| < detector_crop_y_m / 2
+    # of the rear lidar only: where the tracker can acquire the patient (x up to 1.6 m, |y| up to
+    # 0.8 m) plus a margin. 48 x 48 of the 80 x 80 cells, 2.5x cheaper with the batch norms folded;
+    # the tracked patient and the seeded outcomes do not change meaningfully (docs/diagram.md).
+    # 3.2 and 3.2 (the whole grid) with detector_fold_batch_norm false is the detector as trained
+    # and evaluated in docs/perception.md. Multiples of 0.32 m (the U-Net's 8-cell stride).
+    detector_crop_x_m: float = 1.92
+    detector_crop_y_m: float = 1.92
+    detector_fold_batch_norm: bool = True
     crowd_geometry: str = "legs"
     lidar_noise: bool = True
     lidar_period_s: float = 0.1  # rear lidar, leg detector and EKF (the paper's 10 Hz scans)
@@ -86,6 +95,10 @@ class CoNavDiagramConfig:
                 raise ConfigError(f"{name}: must be one of {list(allowed)}, got {value!r}")
         if self.patient_model not in (None, "coupled", "paper"):
             raise ConfigError(f"patient_model: must be 'coupled', 'paper' or null, got {self.patient_model!r}")
+        for name in ("detector_crop_x_m", "detector_crop_y_m"):
+            check_range(name, getattr(self, name), 0.32, 3.2)
+        if not isinstance(self.detector_fold_batch_norm, bool):
+            raise ConfigError(f"detector_fold_batch_norm: must be true or false, got {self.detector_fold_batch_norm!r}")
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
@@ -214,7 +227,13 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         from conav_drake.systems.gait_ekf import GaitEkf
         from conav_drake.systems.leg_detector import LegDetector
 
-        detector = add("leg_detector", LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S, detector=config.detector))
+        try:
+            detector = LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S, detector=config.detector,
+                                   crop_m=(config.detector_crop_x_m, config.detector_crop_y_m),
+                                   fold_batch_norm=config.detector_fold_batch_norm)
+        except ConfigError as error:
+            raise ConfigError(f"detector_crop_x_m / detector_crop_y_m: {error}") from None
+        detector = add("leg_detector", detector)
         builder.Connect(lidars["rear_lidar"].get_output_port(0), detector.get_input_port(0))
         from conav_drake.perception.ekf import GaitEkfConfig
         from conav_drake.perception.patient import PatientTrackerConfig

@@ -86,3 +86,14 @@ def test_evaluate_drake_engine_json(tmp_path):
 def test_unknown_policy_is_a_clear_error(capsys):
     assert main(["simulate", "--policy", "teleport", "--perception", "ground_truth", "--no-html"]) == 2
     assert "teleport" in capsys.readouterr().err
+
+
+def test_the_detector_crop_and_folding_are_checked_config_fields():
+    with pytest.raises(ConfigError, match="detector_crop_x_m: must be in"):
+        CoNavDiagramConfig(detector_crop_x_m=0.1)
+    with pytest.raises(ConfigError, match="detector_fold_batch_norm: must be true or false"):
+        CoNavDiagramConfig(detector_fold_batch_norm="yes")
+    with pytest.raises(ConfigError, match="detector_crop_x_m / detector_crop_y_m: crop x_extent_m: must be a multiple of 8 cells"):
+        make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3, detector_crop_x_m=1.0), log=False)
+    built = make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3), log=False)
+    assert built.systems["leg_detector"]._detector.grid.shape == (48, 48)

@@ -58,10 +58,14 @@ def _sanitised(ranges, lidar: LidarModel) -> np.ndarray:
 class UNetLegDetector:
     """Legs from the U-Net's per-cell probabilities."""
 
-    def __init__(self, model, grid: GridConfig, lidar: LidarModel, min_score: float = 0.05):
+    def __init__(self, model, grid: GridConfig, lidar: LidarModel, min_score: float = 0.05,
+                 fold_batch_norm: bool = False):
         import torch
 
         check_range("min_score", min_score, 0.0, 1.0)
+        if not isinstance(fold_batch_norm, bool):
+            raise ConfigError(f"fold_batch_norm: must be true or false, got {fold_batch_norm!r}")
+        self.fold_batch_norm = fold_batch_norm
         self.model, self.grid, self.lidar, self.min_score = model, grid, lidar, min_score
         self._torch = torch
         self._angles = lidar.angles
@@ -71,17 +75,45 @@ class UNetLegDetector:
         self._window = tuple(np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))
         # The network as a flat list of the same aten calls (eval mode): the module tree's Python
         # dispatch costs about as much as the convolutions for one 80x80 scan, the results are identical.
+        # Folding batch norm into the convolutions (opt-in here; the Drake diagram's default) saves
+        # 15 kernels per scan and changes the logits by ~5e-6 (docs/perception.md).
         from conav_drake.perception.unet import UNet, inference_forward
 
-        self._forward = inference_forward(model) if isinstance(model, UNet) else model
+        if not isinstance(model, UNet):
+            self._forward = model
+        else:
+            self._forward = inference_forward(model, fold_batch_norm)
 
     @classmethod
-    def from_file(cls, path: str | Path, lidar: LidarModel | None = None, min_score: float = 0.05) -> UNetLegDetector:
+    def from_file(cls, path: str | Path, lidar: LidarModel | None = None, min_score: float = 0.05,
+                  fold_batch_norm: bool = False) -> UNetLegDetector:
         from conav_drake.perception.unet import load_unet
 
         model, info = load_unet(path)
         grid = from_dict(GridConfig, info.get("grid"), _path=f"{path}: grid")
-        return cls(model, grid, lidar or LidarModel(), min_score)
+        return cls(model, grid, lidar or LidarModel(), min_score, fold_batch_norm)
+
+    def cropped(self, x_extent_m: float, y_extent_m: float) -> UNetLegDetector:
+        """The same network run only on the part of the grid nearest the lidar: x in [0, x_extent_m),
+        y in [-y_extent_m/2, y_extent_m/2), the cells of the trained grid there (so the patient's legs
+        fall in the same cells). The U-Net is fully convolutional, so this is the same detector on an
+        image that leaves out far returns; it costs about the crop's share of the cells. Detections
+        outside the crop are lost, and the zero padding at the crop's edges changes the
+        probabilities next to them (docs/perception.md measures both)."""
+        grid = self.grid
+        for name, value, full in (("x_extent_m", x_extent_m, grid.x_extent_m), ("y_extent_m", y_extent_m, grid.y_extent_m)):
+            check_range(f"crop {name}", value, grid.cell_m, full)
+        crop = GridConfig(x_extent_m=x_extent_m, y_extent_m=y_extent_m, cell_m=grid.cell_m)  # whole cells, or ConfigError
+        margin = (grid.y_extent_m - y_extent_m) / 2 / grid.cell_m
+        if abs(margin - round(margin)) > 1e-6:
+            raise ConfigError(f"crop y_extent_m: the grid's {grid.y_extent_m} m less {y_extent_m} m must leave a whole "
+                              f"number of {grid.cell_m} m cells on each side")
+        depth = getattr(getattr(self.model, "config", None), "depth", 0)
+        for name, cells in zip(("x_extent_m", "y_extent_m"), crop.shape):
+            if cells % 2**depth:
+                raise ConfigError(f"crop {name}: must be a multiple of {2**depth} cells ({2**depth * grid.cell_m:g} m) "
+                                  f"for the U-Net's {depth} down-samplings, got {cells} cells")
+        return UNetLegDetector(self.model, crop, self.lidar, self.min_score, self.fold_batch_norm)
 
     def probabilities(self, ranges) -> np.ndarray:
         """(B, rows, cols) leg probabilities of scans (B, K)."""

@@ -21,9 +21,11 @@ import dataclasses
 import time
 from dataclasses import dataclass, field
 
+from typing import Optional
+
 import numpy as np
 
-from conav_drake.config import check_range
+from conav_drake.config import ConfigError, check_range
 from conav_drake.perception.detectors import Detections
 from conav_drake.perception.frames import compose, inverse_pose, transform_points
 from conav_drake.perception.metrics import average_precision, chi_square_bounds, normalised_error_squared
@@ -51,8 +53,17 @@ class EvalConfig:
     occlusion_episodes: int = 10
     occlusion_start_s: float = 5.0
     occlusion_duration_s: float = 2.0
+    # The U-Net as the Drake diagram runs it (UNetLegDetector.cropped / fold_batch_norm): null
+    # crop = the whole grid. With a crop the figures also give both detectors' AP on the legs
+    # inside it ("unet_in_crop"; "unet_whole_grid_in_crop": the detector as given, uncropped and
+    # unfolded), where the two do the same job.
+    unet_crop_x_m: Optional[float] = None
+    unet_crop_y_m: Optional[float] = None
+    unet_fold_batch_norm: bool = False
 
     def __post_init__(self):
+        if (self.unet_crop_x_m is None) != (self.unet_crop_y_m is None):
+            raise ConfigError("unet_crop_x_m, unet_crop_y_m: give both or neither")
         check_range("episodes", self.episodes, 1, None)
         check_range("steps", self.steps, 2, None)
         check_range("detection_stride", self.detection_stride, 1, None)
@@ -247,6 +258,14 @@ def evaluate(config: EvalConfig, unet_detector, classical_detector, progress=Non
             progress.update(1)
 
     started = time.time()
+    original = whole_grid = unet_detector
+    if config.unet_fold_batch_norm:
+        whole_grid = type(unet_detector)(unet_detector.model, unet_detector.grid, unet_detector.lidar,
+                                         unet_detector.min_score, fold_batch_norm=True)
+    if config.unet_crop_x_m is not None:
+        unet_detector = whole_grid.cropped(config.unet_crop_x_m, config.unet_crop_y_m)
+    else:
+        unet_detector = whole_grid
     episodes = simulate_episodes(config.scene, config.episodes, config.steps, seed=TEST_SEED)
     ranges = episodes.ranges.reshape(-1, episodes.ranges.shape[-1])
     truths = ground_truth_legs(episodes)
@@ -260,6 +279,20 @@ def evaluate(config: EvalConfig, unet_detector, classical_detector, progress=Non
         "unet": detection_metrics([unet_detections[i] for i in picked], [truths[i] for i in picked]),
         "classical": detection_metrics([classical_detections[i] for i in picked], [truths[i] for i in picked]),
     }
+    if config.unet_crop_x_m is not None:
+        # Both on the legs inside the crop (where the cropped U-Net looks): same task, same truths.
+        crop = unet_detector.grid
+        in_crop = [t[crop.cell_of(t)[2]] for t in truths]
+
+        def inside(found: Detections) -> Detections:
+            keep = crop.cell_of(found.positions)[2]
+            return Detections(found.positions[keep], found.scores[keep])
+
+        whole_detections = detect_all(original, ranges[picked])
+        results["unet_in_crop"] = detection_metrics([unet_detections[i] for i in picked], [in_crop[i] for i in picked])
+        results["unet_whole_grid_in_crop"] = detection_metrics([inside(d) for d in whole_detections],
+                                                               [in_crop[i] for i in picked])
+        results["unet_in_crop"]["ground_truth_legs"] = int(sum(in_crop[i].shape[0] for i in picked))
     tick("CPU time per scan")
     timing = ranges[np.linspace(0, ranges.shape[0] - 1, config.timing_scans).astype(int)]
     results["unet"]["ms_per_scan"] = round(cpu_ms_per_scan(unet_detector, timing), 3)

@@ -80,33 +80,55 @@ class UNet(nn.Module):
         return self.head(x)[:, 0]
 
 
-def inference_forward(model: UNet):
-    """`model.forward` in eval mode as a flat sequence of the same torch functional calls.
+def inference_forward(model: UNet, fold_batch_norm: bool = False):
+    """`model.forward` in eval mode as a flat sequence of torch functional calls.
 
     For one small scan the nn.Module dispatch (about 50 module calls) costs as much as the
-    convolutions; this skips it. Same ops, same arguments, so the output is bit-identical to
-    `model(image)` (tests/perception/test_fast_paths.py checks it). Reads the weights live, so it
-    follows the model's parameters; valid in eval mode only (batch norm uses running statistics).
+    convolutions; this skips it. Unfolded, it makes the same calls with the same arguments, so the
+    output is bit-identical to `model(image)` (tests/perception/test_fast_paths.py) and it reads
+    the weights live. `fold_batch_norm` folds each eval-mode batch norm (an affine map per channel)
+    into the convolution before it: 15 fewer kernels per scan (about 15 % of the U-Net's time),
+    logits within ~5e-6 of `model(image)` (float32 rounding; docs/perception.md has the detector's
+    metrics both ways); its folded weights are a snapshot, so build it again after training.
+    Valid in eval mode only (batch norm uses running statistics).
     """
+    if model.training:
+        raise ConfigError("inference_forward: the model must be in eval mode")
     F = nn.functional
 
-    def conv(layer: nn.Conv2d, x):
-        return F.conv2d(x, layer.weight, layer.bias, layer.stride, layer.padding, layer.dilation, layer.groups)
-
-    def block(sequence: nn.Sequential, x):
+    def layers(sequence: nn.Sequential):
+        """(weight, bias, padding, batch norm or None) of the block's two conv -> BN -> ReLU."""
         conv1, bn1, _, conv2, bn2, _ = sequence
-        for c, bn in ((conv1, bn1), (conv2, bn2)):
-            x = F.batch_norm(conv(c, x), bn.running_mean, bn.running_var, bn.weight, bn.bias, False, 0.0, bn.eps)
+        out = []
+        for conv, bn in ((conv1, bn1), (conv2, bn2)):
+            if not fold_batch_norm:
+                out.append((conv.weight, conv.bias, conv.padding, bn))
+                continue
+            with torch.no_grad():
+                scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+                bias = bn.bias - bn.running_mean * scale
+                if conv.bias is not None:
+                    bias = bias + conv.bias * scale
+                out.append(((conv.weight * scale[:, None, None, None]).contiguous(), bias.contiguous(), conv.padding, None))
+        return out
+
+    def block(block_layers, x):
+        for weight, bias, padding, bn in block_layers:
+            x = F.conv2d(x, weight, bias, 1, padding)
+            if bn is not None:
+                x = F.batch_norm(x, bn.running_mean, bn.running_var, bn.weight, bn.bias, False, 0.0, bn.eps)
             x = F.relu(x, inplace=True)
         return x
-
-    factor = 2**model.config.depth
 
     def pool(x):
         # MaxPool2d(2) as the maximum of the four strided quarters: exact, and ~4x faster than
         # max_pool2d's kernel (which also computes indices) for these small maps.
         return torch.maximum(torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2]),
                              torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+    encoders = [layers(e) for e in model.encoders]
+    decoders = [layers(d) for d in model.decoders]
+    factor = 2**model.config.depth
 
     def forward(image: torch.Tensor) -> torch.Tensor:
         if model.training:
@@ -115,13 +137,12 @@ def inference_forward(model: UNet):
             raise ConfigError(f"UNet input: height and width must be multiples of {factor}, got {tuple(image.shape[-2:])}")
         skips = []
         x = image
-        for level, encoder in enumerate(model.encoders):
+        for level, encoder in enumerate(encoders):
             x = block(encoder, x if level == 0 else pool(x))
             skips.append(x)
-        for up, decoder, skip in zip(model.upsamplers, model.decoders, reversed(skips[:-1])):
-            upsampled = F.conv_transpose2d(x, up.weight, up.bias, up.stride, up.padding, up.output_padding, up.groups, up.dilation)
-            x = block(decoder, torch.cat([upsampled, skip], dim=1))
-        return conv(model.head, x)[:, 0]
+        for up, decoder, skip in zip(model.upsamplers, decoders, reversed(skips[:-1])):
+            x = block(decoder, torch.cat([F.conv_transpose2d(x, up.weight, up.bias, up.stride), skip], dim=1))
+        return F.conv2d(x, model.head.weight, model.head.bias)[:, 0]
 
     return forward
 
