@@ -1,7 +1,7 @@
 """Evaluates every kept checkpoint of a training run and names the best one.
 
 Usage: .venv/bin/python scripts/select_checkpoint.py RUN_DIR [--scenario circle_crossing] [--humans 5 10 17]
-       [--episodes 200] [--seed 500] [--crowd-reacts yes|no] [--last K]
+       [--episodes 200] [--seed 500] [--crowd-reacts yes|no] [--last K] [--filter] [--stop]
 Reads RUN_DIR/checkpoints/policy_*.safetensors (written by `conav train --keep-checkpoints`),
 evaluates each on the scenario (default circle crossing) at each human count with a validation seed (not the Table 1
 seed, 1000, so the selection does not tune on the test episodes), prints one row per checkpoint
@@ -19,16 +19,25 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from conav_drake.control.safety_filter import SafetyFilterConfig
+from conav_drake.control.world_adapter import FilterLayer, SafetyStack, StopLayer, fast_world_stop
 from conav_drake.evaluate import run_episodes, summarize
 from conav_drake.policy.runner import load_any_policy, scenario_for_policy
 from conav_drake.world.config import scenario_config
 from conav_drake.world.world import CoNavWorld
 
 
-def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, seed: int, reacts: bool) -> dict:
+def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, seed: int, reacts: bool,
+             safety_filter: bool = False, stop: bool = False) -> dict:
     scenario = scenario_config(scenario_name, humans=humans, crowd_reacts=reacts)
     world = CoNavWorld(scenario_for_policy(scenario, str(checkpoint)), min(64, episodes), seed=seed)
-    return summarize(run_episodes(world, load_any_policy(str(checkpoint), world), episodes))["metrics"]
+    policy = load_any_policy(str(checkpoint), world)
+    if safety_filter or stop:
+        # As deployed (and as `conav train --filter --stop` trains): the ablation's filter and stop.
+        config = SafetyFilterConfig(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps)
+        policy = SafetyStack(policy, FilterLayer(world, config) if safety_filter else None,
+                             StopLayer(world, fast_world_stop()) if stop else None)
+    return summarize(run_episodes(world, policy, episodes))["metrics"]
 
 
 def main() -> None:
@@ -40,6 +49,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=500)
     parser.add_argument("--crowd-reacts", choices=("yes", "no"), default="yes")
     parser.add_argument("--last", type=int, default=None, help="only the last K checkpoints")
+    parser.add_argument("--filter", action="store_true", help="evaluate with the OSQP safety filter")
+    parser.add_argument("--stop", action="store_true", help="evaluate with the safety stop")
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoints = sorted((args.run_dir / "checkpoints").glob("policy_*.safetensors"))
@@ -49,7 +60,8 @@ def main() -> None:
         checkpoints = checkpoints[-args.last:]
     rows = []
     for checkpoint in tqdm(checkpoints, desc="checkpoints"):
-        cells = {h: evaluate(checkpoint, args.scenario, h, args.episodes, args.seed, args.crowd_reacts == "yes") for h in args.humans}
+        cells = {h: evaluate(checkpoint, args.scenario, h, args.episodes, args.seed, args.crowd_reacts == "yes",
+                          args.filter, args.stop) for h in args.humans}
         row = {"checkpoint": str(checkpoint),
                "success": float(np.mean([c["success"] for c in cells.values()])),
                "contact_loss": float(np.mean([c["contact_loss"] for c in cells.values()])),
