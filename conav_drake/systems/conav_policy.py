@@ -29,6 +29,7 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from conav_drake.world.observation import lidar_beam_angles, lidar_features
 from conav_drake.world.world import CoNavWorld
 from conav_drake.systems.timing import timed
 
@@ -54,9 +55,7 @@ class CoNavPolicy(LeafSystem):
         if self._uses_lidar:
             if front_lidar_angles is None:
                 raise ValueError("front_lidar_angles: needed when the scenario observes the lidar (observation.lidar)")
-            from conav_drake.platform import LIDAR_FOV_RAD
-
-            wanted = np.linspace(-LIDAR_FOV_RAD / 2, LIDAR_FOV_RAD / 2, observation.lidar_beams)
+            wanted = lidar_beam_angles(observation)
             self._beams = nearest_beams(np.asarray(front_lidar_angles), wanted)
         humans = world.config.humans
 
@@ -118,7 +117,8 @@ class CoNavPolicy(LeafSystem):
         started = state.get_mutable_discrete_state(self._started)
         observation = world.observe(np.array([0]), reset=not bool(started.get_value()[0]))
         if self._uses_lidar:
-            observation["lidar"] = self.get_input_port(4).Eval(context)[self._beams][None].astype(np.float32)
+            ranges = self.get_input_port(4).Eval(context)[self._beams][None]
+            observation["lidar"] = lidar_features(ranges, world.robot_heading[:1], world.config.observation).astype(np.float32)
         belief.set_value(world.last_seen[0].ravel())
         started.set_value([1.0])
         hidden = state.get_mutable_discrete_state(self._hidden)

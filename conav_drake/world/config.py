@@ -227,6 +227,9 @@ class FreeFormConfig:
                 raise ConfigError(f"{name}: required")
 
 
+LIDAR_FORMATS = ("ranges", "points")
+
+
 @dataclass(frozen=True)
 class ObservationConfig:
     """What the policy sees (paper Eq. 1 and Sec. 4.2)."""
@@ -237,15 +240,22 @@ class ObservationConfig:
     # DS-RNN puts never-seen humans at this absolute point; seen ones then move on at their last velocity.
     unseen_position_m: tuple[float, float] = (15.0, 15.0)
     patient_velocity_noise_mps: float = 0.05  # like a gait EKF's velocity error
-    lidar: bool = False  # V2's front-lidar range vector
+    lidar: bool = False  # V2's front-lidar vector
     lidar_beams: int = 91  # over the UST-10LX's 270 deg: a 3 deg step
     lidar_max_range_m: float = LIDAR_RANGE_MAX_M
+    # "ranges": the scan as the paper gives it (robot frame). "points": each beam's end point
+    # relative to the robot, in world axes, the frame of the spatial edges and of the action: with
+    # ranges in the base frame and a heading that differs per episode, V2 had to learn to rotate
+    # by the heading, and did not (docs/policy.md, session 3).
+    lidar_format: str = "points"
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 1.0, 360.0)
         check_range("patient_velocity_noise_mps", self.patient_velocity_noise_mps, 0.0, 5.0)
         check_range("lidar_beams", self.lidar_beams, 2, 4000)
         check_range("lidar_max_range_m", self.lidar_max_range_m, 0.1, 100.0)
+        if self.lidar_format not in LIDAR_FORMATS:
+            raise ConfigError(f"lidar_format: must be one of {list(LIDAR_FORMATS)}, got {self.lidar_format!r}")
 
 
 @dataclass(frozen=True)

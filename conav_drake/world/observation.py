@@ -10,8 +10,10 @@ Keys (float32 unless noted):
   DS-RNN's dummy point (15, 15) (ObservationConfig.unseen_position_m). Absent humans likewise.
 - "visible_mask" (N,) bool: in the field of view (70 deg about the base heading) and present.
 - "patient_velocity" (2,): the hands' velocity plus N(0, noise^2) per axis (a gait EKF's error).
-- "lidar" (n_beams,): only with ObservationConfig.lidar; front-lidar ranges over 270 deg against
-  humans and static obstacles, clipped to the max range (conav_drake.perception.raycast).
+- "lidar": only with ObservationConfig.lidar; the front lidar's n_beams beams over 270 deg against
+  humans and static obstacles, clipped to the max range (conav_drake.perception.raycast), as
+  `lidar_format` says: "ranges" (n_beams,) in the base frame, or "points" (2 n_beams,), each beam's
+  end point minus the robot's position in world axes, flattened [x_0, y_0, x_1, y_1, ...].
 """
 
 from __future__ import annotations
@@ -19,7 +21,26 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from conav_drake.world.config import ScenarioConfig
+from conav_drake.platform import FRONT_LIDAR_XY_YAW, LIDAR_FOV_RAD
+from conav_drake.world.config import ObservationConfig, ScenarioConfig
+
+
+def lidar_beam_angles(config: ObservationConfig) -> np.ndarray:
+    """(n_beams,) the observed beams' angles in the front lidar's frame."""
+    return np.linspace(-LIDAR_FOV_RAD / 2, LIDAR_FOV_RAD / 2, config.lidar_beams)
+
+
+def lidar_features(ranges: np.ndarray, heading: np.ndarray, config: ObservationConfig) -> np.ndarray:
+    """The "lidar" observation (m, features) from ranges (m, n_beams) at lidar_beam_angles and the
+    base headings (m,): the ranges themselves, or the beams' end points (module docstring)."""
+    if config.lidar_format == "ranges":
+        return ranges
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    mount_x, mount_y, mount_yaw = FRONT_LIDAR_XY_YAW
+    bearing = heading[:, None] + mount_yaw + lidar_beam_angles(config)[None]
+    x = c * mount_x - s * mount_y + ranges * np.cos(bearing)
+    y = s * mount_x + c * mount_y + ranges * np.sin(bearing)
+    return np.stack([x, y], axis=-1).reshape(len(ranges), -1)
 
 
 def observation_spaces(config: ScenarioConfig) -> tuple[spaces.Dict, spaces.Box]:
@@ -33,10 +54,11 @@ def observation_spaces(config: ScenarioConfig) -> tuple[spaces.Dict, spaces.Box]
         "visible_mask": spaces.Box(low=0, high=1, shape=(n,), dtype=np.bool_),
         "patient_velocity": spaces.Box(shape=(2,), **unbounded),
     }
-    if config.observation.lidar:
-        items["lidar"] = spaces.Box(
-            low=0.0, high=config.observation.lidar_max_range_m, shape=(config.observation.lidar_beams,), dtype=np.float32
-        )
+    obs = config.observation
+    if obs.lidar and obs.lidar_format == "ranges":
+        items["lidar"] = spaces.Box(low=0.0, high=obs.lidar_max_range_m, shape=(obs.lidar_beams,), dtype=np.float32)
+    elif obs.lidar:
+        items["lidar"] = spaces.Box(shape=(2 * obs.lidar_beams,), **unbounded)
     v_max = config.robot.max_speed_mps
     # Commands beyond v_max are accepted and scaled down to |v| = v_max by the world.
     action = spaces.Box(low=-v_max, high=v_max, shape=(2,), dtype=np.float32)

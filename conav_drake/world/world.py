@@ -23,10 +23,10 @@ from __future__ import annotations
 import numpy as np
 
 from conav_drake.config import ConfigError
-from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE, LIDAR_FOV_RAD, PATIENT_BODY_RADIUS_M, PATIENT_REACH_M
+from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE, PATIENT_BODY_RADIUS_M, PATIENT_REACH_M
 from conav_drake.world.config import ScenarioConfig
 from conav_drake.world.geometry import Edges, Polygons, distance_to_obstacles, edges_of, inside_polygons, segments_for_raycast
-from conav_drake.world.observation import observation_spaces
+from conav_drake.world.observation import lidar_beam_angles, lidar_features, observation_spaces
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
 from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
@@ -368,7 +368,7 @@ class CoNavWorld:
             "patient_velocity": (self.patient_velocity[rows] + noise).astype(np.float32),
         }
         if obs_config.lidar:
-            obs["lidar"] = self._lidar(rows).astype(np.float32)
+            obs["lidar"] = lidar_features(self._lidar(rows), self.robot_heading[rows], obs_config).astype(np.float32)
         return obs
 
     def _lidar(self, rows: np.ndarray) -> np.ndarray:
@@ -377,7 +377,7 @@ class CoNavWorld:
         obs_config = self.config.observation
         heading = self.robot_heading[rows]
         origin = self.robot_position[rows] + rotate(heading, np.array(FRONT_LIDAR_XY_YAW[:2]))
-        angles = np.linspace(-LIDAR_FOV_RAD / 2, LIDAR_FOV_RAD / 2, obs_config.lidar_beams)
+        angles = lidar_beam_angles(obs_config)
         circles = np.concatenate([self.human_position[rows], self.human_radius[rows, :, None]], axis=-1)
         segments, segment_mask = segments_for_raycast(self.edges)
         return cast_rays(

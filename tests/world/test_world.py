@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conav_drake.config import ConfigError, from_dict, load_yaml
-from conav_drake.platform import HANDLE_IN_BASE
+from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE
 from conav_drake.world.config import SCENARIO_DIR, ScenarioConfig, scenario_config
 from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
 from conav_drake.world.policies import make_policy
@@ -111,7 +111,8 @@ def test_unseen_humans_as_in_dsrnn():
 
 
 def test_observation_layout_and_lidar():
-    config = from_dict(ScenarioConfig, {"kind": "hospital_corridor", "humans": 4, "observation": {"lidar": True, "lidar_beams": 37}})
+    config = from_dict(ScenarioConfig, {"kind": "hospital_corridor", "humans": 4,
+                                        "observation": {"lidar": True, "lidar_beams": 37, "lidar_format": "ranges"}})
     env = CoNavVectorEnv(config, 3, seed=0)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
@@ -123,6 +124,33 @@ def test_observation_layout_and_lidar():
     assert obs["lidar"].shape == (3, 37)
     # The corridor is 3 m wide: some beam hits a wall within its half width plus the lidar offset.
     assert np.all(obs["lidar"].min(axis=1) < 2.0)
+
+
+@pytest.mark.parametrize("heading", [0.0, 1.0, -2.5])
+def test_lidar_points_are_world_axes_end_points_whatever_the_heading(heading):
+    # A wall along y = 1 m in the ward: the beams that hit it end on it, in world axes relative to
+    # the robot, so the network sees the same wall for every base heading.
+    config = from_dict(ScenarioConfig, {"kind": "ward_crossing", "humans": 0, "observation": {"lidar": True}})
+    ranges_config = dataclasses.replace(config, observation=dataclasses.replace(config.observation, lidar_format="ranges"))
+    points_world, ranges_world = CoNavWorld(config, 1, seed=0), CoNavWorld(ranges_config, 1, seed=0)
+    for world in (points_world, ranges_world):
+        world.reset()
+        world.robot_position[:] = [0.0, 0.0]
+        world.robot_heading[:] = heading
+        world.edges.mask[:] = False
+        world.edges.start[0, 0], world.edges.end[0, 0], world.edges.mask[0, 0] = [-20.0, 1.0], [20.0, 1.0], True
+    points = points_world.observe(np.array([0]), reset=True)["lidar"].reshape(-1, 2)
+    ranges = ranges_world.observe(np.array([0]), reset=True)["lidar"][0]
+    hits = ranges < config.observation.lidar_max_range_m - 1e-3
+    assert hits.sum() >= 3
+    np.testing.assert_allclose(points[hits, 1], 1.0, atol=1e-4)
+    mount = np.array([np.cos(heading), np.sin(heading)]) * FRONT_LIDAR_XY_YAW[0]
+    np.testing.assert_allclose(np.linalg.norm(points - mount, axis=1), ranges, atol=1e-4)
+
+
+def test_lidar_format_is_checked():
+    with pytest.raises(ConfigError, match="lidar_format: must be one of"):
+        from_dict(ScenarioConfig, {"observation": {"lidar_format": "polar"}})
 
 
 def test_gymnasium_env_checker_and_vector_autoreset():
