@@ -39,6 +39,9 @@ OBSERVATION_KEYS = {
 }
 
 
+LIDAR_PATHS = ("attention", "attention_and_node")
+
+
 @dataclasses.dataclass
 class NetworkConfig:
     """Layer sizes. Inputs: spatial edge 2, robot temporal edge 4, patient edge 2, node 9."""
@@ -50,7 +53,11 @@ class NetworkConfig:
     node_embedding_size: int = 64
     node_rnn_size: int = 128
     head_size: int = 64
-    lidar_beams: int = 91  # V2's RNN_s input: the front scan at 3 deg steps (the world's lidar observation)
+    lidar_beams: int = 91  # V2's RNN_s input size: the world's lidar observation (91 ranges, or 182 for points)
+    # Where V2's lidar edge s_s goes: "attention" (the paper's Fig. 5: one more attended entry beside
+    # the humans and the patient) or "attention_and_node" (also straight into RNN_n's input, so
+    # the map is not diluted by the softmax over ten humans; docs/policy.md, session 3).
+    lidar_path: str = "attention_and_node"
     robot_node_size: int = 9
     robot_temporal_edge_size: int = 4
     # Exploration std exp(-1.5) = 0.22 m/s: larger noise breaks contact within a step or two
@@ -72,6 +79,8 @@ class NetworkConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:
                 raise ConfigError(f"{name}: must be a positive integer, got {value!r}")
+        if self.lidar_path not in LIDAR_PATHS:
+            raise ConfigError(f"lidar_path: must be one of {list(LIDAR_PATHS)}, got {self.lidar_path!r}")
         if self.variant not in OBSERVATION_KEYS:
             raise ConfigError(f"variant: must be one of {list(OBSERVATION_KEYS)}, got {self.variant!r}")
         check_positive("exp(initial_log_std)", math.exp(self.initial_log_std))
@@ -127,7 +136,11 @@ class CoNavNetwork(nn.Module):
         self.attention_embed = nn.Sequential(
             nn.Linear(2 * c.edge_rnn_size, c.node_embedding_size), nn.ReLU()
         )
-        self.node = nn.GRUCell(2 * c.node_embedding_size, c.node_rnn_size)  # RNN_n
+        node_inputs = 2
+        if c.uses_lidar and c.lidar_path == "attention_and_node":
+            self.lidar_embed = nn.Sequential(nn.Linear(c.edge_rnn_size, c.node_embedding_size), nn.ReLU())
+            node_inputs = 3
+        self.node = nn.GRUCell(node_inputs * c.node_embedding_size, c.node_rnn_size)  # RNN_n
         self.actor = nn.Sequential(
             nn.Linear(c.node_rnn_size, c.head_size), nn.Tanh(), nn.Linear(c.head_size, c.head_size), nn.Tanh()
         )
@@ -200,10 +213,10 @@ class CoNavNetwork(nn.Module):
         alpha = torch.where(mask, alpha, torch.zeros(()))  # DS-RNN with nobody in view: att = 0
         att = (alpha[..., None] * v).sum(dim=1)  # (B, H)
         # Eq. 4: o^t = RNN_n(o^{t-1}, [att^t, x^t]); the robot edge joins att as in DS-RNN.
-        node_input = torch.cat(
-            [self.attention_embed(torch.cat([att, s_r], dim=1)), self.node_embed(obs["robot_node"])], dim=1
-        )
-        o = self.node(node_input, hidden["node"])
+        node_inputs = [self.attention_embed(torch.cat([att, s_r], dim=1)), self.node_embed(obs["robot_node"])]
+        if c.uses_lidar and c.lidar_path == "attention_and_node":
+            node_inputs.append(self.lidar_embed(s_s))
+        o = self.node(torch.cat(node_inputs, dim=1), hidden["node"])
         new_hidden["node"] = o
         return PolicyOutput(
             mean=self.action_mean(self.actor(o)),

@@ -84,10 +84,27 @@ def test_variable_number_of_humans_padding_is_inert(network):
 
 def test_parameter_counts_are_stable_and_near_the_paper():
     counts = {v: count_parameters(CoNavNetwork(NetworkConfig(variant=v))) for v in ("dsrnn", "v1", "v2")}
-    assert counts == {"dsrnn": 471_685, "v1": 620_485, "v2": 774_981}
+    assert counts == {"dsrnn": 471_685, "v1": 620_485, "v2": 811_909}
     assert abs(counts["v1"] - 613_294) / 613_294 < 0.02  # paper, Sec. 4.2.1
-    assert abs(counts["v2"] - 766_617) / 766_617 < 0.02  # paper, Sec. 4.2.2
+    # Paper, Sec. 4.2.2: V2 has the lidar edge also going into the node (lidar_path, +37k); with
+    # the paper's path alone it is within 2 % (774,981).
+    assert abs(counts["v2"] - 766_617) / 766_617 < 0.07
+    paper_path = count_parameters(CoNavNetwork(NetworkConfig(variant="v2", lidar_path="attention")))
+    assert abs(paper_path - 766_617) / 766_617 < 0.02
     assert parameter_breakdown(CoNavNetwork(NetworkConfig(variant="v1")))["total"] == counts["v1"]
+
+
+def test_lidar_path_feeds_the_node_only_when_asked():
+    gen = torch.Generator().manual_seed(5)
+    for path in ("attention", "attention_and_node"):
+        torch.manual_seed(0)
+        network = CoNavNetwork(NetworkConfig(variant="v2", lidar_path=path))
+        assert hasattr(network, "lidar_embed") == (path == "attention_and_node")
+        obs = make_obs(gen)
+        out = network(obs, network.initial_hidden(BATCH, HUMANS))
+        assert out.mean.shape == (BATCH, 2)
+    with pytest.raises(ConfigError, match="lidar_path: must be one of"):
+        NetworkConfig(variant="v2", lidar_path="node")
 
 
 def test_reset_hidden_zeroes_only_finished_episodes(network):
