@@ -66,6 +66,7 @@ class OrcaPolicy:
     """The robot as an ORCA agent heading for its goal, avoiding the humans in its field of view."""
 
     avoids_map = True  # ORCA's static-obstacle constraints (RVO2's obstacles)
+    map_margin_m = 0.01  # kept beyond the reward's static distance from the map
 
     def __init__(self, world, orca: OrcaConfig | None = None):
         self.world = world
@@ -88,7 +89,7 @@ class OrcaPolicy:
         body = np.full((b, 1), config.robot.radius_m)
         radius = np.concatenate([body + crowd.safety_space, w.human_radius + crowd.safety_space], axis=1) + 0.01
         obstacle_radius = radius.copy()
-        obstacle_radius[:, 0] = config.robot.radius_m + max(crowd.safety_space, config.reward.static_distance_m) + 0.01
+        obstacle_radius[:, 0] = config.robot.radius_m + max(crowd.safety_space, config.reward.static_distance_m) + self.map_margin_m
         max_speed = np.concatenate([np.full((b, 1), config.robot.max_speed_mps), w.human_speed], axis=1)
         pref = np.zeros_like(position)
         pref[:, 0] = self.preferred_velocity(observation)
@@ -109,15 +110,16 @@ class PatientFollowPolicy:
     the handle on the hands within one step; it measures how much contact any robot can keep.
     """
 
-    def __init__(self, world, acceleration_mps2: float = 1.0, use_map: bool = False):
+    def __init__(self, world, acceleration_mps2: float = 1.0, use_map: bool = False, map_margin_m: float = 0.02):
         self.world = world
         self.max_step = acceleration_mps2 * world.config.dt_s
         self.planner = None
         if use_map and world.layout.has_obstacles:
-            # The path may come to 2 cm of the reward's static margin around the robot's disc in
-            # tight spots and keeps 40 cm more where there is room.
+            # The path may come to map_margin_m of the reward's static margin around the robot's disc
+            # in tight spots and keeps 40 cm more where there is room.
             margin = world.config.robot.radius_m + world.config.reward.static_distance_m
-            self.planner = NavigationField(world.polygons, margin + 0.02, margin + 0.4, lookahead_cells=15)
+            self.planner = NavigationField(world.polygons, margin + map_margin_m, margin + map_margin_m + 0.4,
+                                           lookahead_cells=15)
 
     def __call__(self, observation):
         w = self.world
@@ -153,13 +155,17 @@ class GuidePolicy(OrcaPolicy):
     # furniture, and against people it backs away from walkers it could pass (docs/world.md).
     time_horizon_s = 2.0
     time_horizon_obst_s = 0.5
+    # 15 cm beyond the 0.3 m that counts as a static collision: a teacher that skirts furniture
+    # 1 cm outside it leaves an imitating student no room for error (V2 hit furniture in 85 % of
+    # empty-ward episodes imitating the 1 cm teacher; docs/policy.md).
+    map_margin_m = 0.15
 
     def __init__(self, world):
         orca = dataclasses.replace(
             world.config.crowd.orca, time_horizon=self.time_horizon_s, time_horizon_obst=self.time_horizon_obst_s
         )
         super().__init__(world, orca)
-        self.follow = PatientFollowPolicy(world, use_map=True)
+        self.follow = PatientFollowPolicy(world, use_map=True, map_margin_m=self.map_margin_m)
 
     def preferred_velocity(self, observation) -> np.ndarray:
         velocity = self.follow(observation)
