@@ -159,19 +159,32 @@ class GuidePolicy(OrcaPolicy):
     # 1 cm outside it leaves an imitating student no room for error (V2 hit furniture in 85 % of
     # empty-ward episodes imitating the 1 cm teacher; docs/policy.md).
     map_margin_m = 0.15
+    global_plan = True  # head along the navigation field's shortest path (else straight at the goal)
 
     def __init__(self, world):
         orca = dataclasses.replace(
             world.config.crowd.orca, time_horizon=self.time_horizon_s, time_horizon_obst=self.time_horizon_obst_s
         )
         super().__init__(world, orca)
-        self.follow = PatientFollowPolicy(world, use_map=True, map_margin_m=self.map_margin_m)
+        self.follow = PatientFollowPolicy(world, use_map=self.global_plan, map_margin_m=self.map_margin_m)
 
     def preferred_velocity(self, observation) -> np.ndarray:
         velocity = self.follow(observation)
         speed = np.linalg.norm(velocity, axis=-1, keepdims=True)
         cap = self.world.config.robot.max_speed_mps
         return velocity * np.minimum(1.0, cap / np.where(speed > 0, speed, 1.0))
+
+
+class LocalGuidePolicy(GuidePolicy):
+    """The guide without the global plan: straight at the goal, ORCA around people and furniture.
+
+    Its choice of side around a piece of furniture depends only on what is near, which a student
+    that sees the map only through its lidar can imitate; the global plan's choice depends on
+    geometry out of sight, and a student fitted by squared error averages "left" and "right" into
+    "straight on". It gets stuck behind furniture more often (docs/policy.md, session 3).
+    """
+
+    global_plan = False
 
 
 class Filtered:
@@ -192,6 +205,7 @@ SCRIPTED_POLICIES = {
     "orca": OrcaPolicy,
     "patient_follow": PatientFollowPolicy,
     "guide": GuidePolicy,
+    "local_guide": LocalGuidePolicy,
 }
 
 
