@@ -39,6 +39,16 @@ def test_guide_crosses_the_furnished_ward_among_people_who_step_aside():
     assert guide["success"] >= 0.8
 
 
+def test_local_guide_keeps_off_the_furniture_without_the_global_plan():
+    scenario = scenario_config("ward_crossing", humans=5, crowd_reacts=True)
+    world = CoNavWorld(scenario, 4, seed=0)
+    local = make_policy("local_guide", world)
+    assert local.follow.planner is None and make_policy("guide", world).follow.planner is not None
+    metrics = rates("local_guide", scenario)
+    assert metrics["collision_static"] == 0.0
+    assert metrics["success"] >= 0.4
+
+
 def test_evaluate_cli_crowd_reacts_override(tmp_path):
     out = {}
     for reacts in ("yes", "no"):
