@@ -67,6 +67,9 @@ class OrcaPolicy:
 
     avoids_map = True  # ORCA's static-obstacle constraints (RVO2's obstacles)
     map_margin_m = 0.01  # kept beyond the reward's static distance from the map
+    # The plain ORCA robot also keeps the static margin from people (as measured in docs/world.md
+    # and docs/control.md); the guide keeps only DS-RNN's safety space from them.
+    static_margin_from_people = True
 
     def __init__(self, world, orca: OrcaConfig | None = None):
         self.world = world
@@ -84,12 +87,14 @@ class OrcaPolicy:
         visible = observation["visible_mask"].astype(bool)
         position = np.concatenate([w.robot_position[:, None], w.human_position], axis=1)
         velocity = np.concatenate([w.robot_velocity[:, None], w.human_velocity], axis=1)
-        # The robot keeps DS-RNN's safety space from the humans, as they do from each other, and
-        # the reward's static margin from the map (a d_o < 0.3 m ends the episode).
+        # The robot keeps the reward's static margin from the map (a d_o < 0.3 m ends the episode)
+        # and, from people, that margin or DS-RNN's safety space (static_margin_from_people).
+        static_pad = max(crowd.safety_space, config.reward.static_distance_m)
+        people_pad = static_pad if self.static_margin_from_people else crowd.safety_space
         body = np.full((b, 1), config.robot.radius_m)
-        radius = np.concatenate([body + crowd.safety_space, w.human_radius + crowd.safety_space], axis=1) + 0.01
+        radius = np.concatenate([body + people_pad, w.human_radius + crowd.safety_space], axis=1) + 0.01
         obstacle_radius = radius.copy()
-        obstacle_radius[:, 0] = config.robot.radius_m + max(crowd.safety_space, config.reward.static_distance_m) + self.map_margin_m
+        obstacle_radius[:, 0] = config.robot.radius_m + static_pad + self.map_margin_m
         max_speed = np.concatenate([np.full((b, 1), config.robot.max_speed_mps), w.human_speed], axis=1)
         pref = np.zeros_like(position)
         pref[:, 0] = self.preferred_velocity(observation)
@@ -150,14 +155,13 @@ class GuidePolicy(OrcaPolicy):
     It reads the true patient, human and map states.
     """
 
-
+    static_margin_from_people = False
     # Shorter horizons than the crowd's 5 s: with 5 s against the map the robot crawls beside
     # furniture, and against people it backs away from walkers it could pass (docs/world.md).
     time_horizon_s = 2.0
     time_horizon_obst_s = 0.5
-    # 15 cm beyond the 0.3 m that counts as a static collision: a teacher that skirts furniture
-    # 1 cm outside it leaves an imitating student no room for error (V2 hit furniture in 85 % of
-    # empty-ward episodes imitating the 1 cm teacher; docs/policy.md).
+    # 15 cm beyond the 0.3 m that counts as a static collision, rather than ORCA's 1 cm: room for
+    # an imitating student's error (docs/policy.md, session 3).
     map_margin_m = 0.15
     global_plan = True  # head along the navigation field's shortest path (else straight at the goal)
 
