@@ -271,7 +271,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         used = edges.mask[0] if world.layout.has_obstacles else np.zeros(0, dtype=bool)
         segments = np.stack([edges.start[0][used], edges.end[0][used]], axis=1) if used.any() else np.zeros((0, 2, 2))
         safety = add("safety_filter", SafetyFilter(
-            SafetyFilterConfig(dt_s=dt, max_speed_mps=scenario.robot.max_speed_mps),
+            SafetyFilterConfig.for_scenario(scenario),
             scenario.robot.radius_m, crowd.human_radii, crowd.human_present, segments,
             offset_s=4 * STAGE_OFFSET_S,
         ))

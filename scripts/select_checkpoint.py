@@ -34,8 +34,7 @@ def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, s
     policy = load_any_policy(str(checkpoint), world)
     if safety_filter or stop:
         # As deployed (and as `conav train --filter --stop` trains): the ablation's filter and stop.
-        config = SafetyFilterConfig(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps)
-        policy = SafetyStack(policy, FilterLayer(world, config) if safety_filter else None,
+        policy = SafetyStack(policy, FilterLayer(world, SafetyFilterConfig.for_scenario(scenario)) if safety_filter else None,
                              StopLayer(world, fast_world_stop()) if stop else None)
     return summarize(run_episodes(world, policy, episodes))["metrics"]
 

@@ -107,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
         from conav_drake.control.safety_filter import SafetyFilterConfig
         from conav_drake.control.world_adapter import SafetyLayerEnv, fast_world_stop
 
-        filter_config = SafetyFilterConfig(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps)
-        env = SafetyLayerEnv(env, filter_config if args.filter else None, fast_world_stop() if args.stop else None)
+        env = SafetyLayerEnv(env, SafetyFilterConfig.for_scenario(scenario) if args.filter else None, fast_world_stop() if args.stop else None)
     network = make_network_for(env, args.model)
     meta = {
         "command": "conav train " + " ".join(

@@ -195,6 +195,11 @@ class SafetyFilterConfig:
     intervention_tolerance_mps: float = 1e-6
     osqp: OsqpSettings = dataclasses.field(default_factory=OsqpSettings)
 
+    @classmethod
+    def for_scenario(cls, scenario) -> "SafetyFilterConfig":
+        """The defaults with a scenario's control tick and speed limit (duck-typed ScenarioConfig)."""
+        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps)
+
     def __post_init__(self) -> None:
         check_positive("dt_s", self.dt_s)
         check_range("collision_decay", self.collision_decay, 1e-6, 1.0)
