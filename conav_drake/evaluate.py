@@ -18,18 +18,19 @@ EPISODE_KEYS = ("nav_time_s", "path_length_m", "min_human_distance_m", "intimate
 
 
 def run_episodes(world, policy, episodes: int, progress: bool = False) -> dict[str, np.ndarray]:
-    """Runs `episodes` episodes (ids 0..K-1 after a reset of `world`); per-episode arrays."""
+    """Runs `episodes` episodes (the first K to start after a reset of `world`); per-episode arrays."""
     from tqdm import tqdm
 
     records = {key: np.full(episodes, np.nan) for key in EPISODE_KEYS}
     outcome = np.full(episodes, RUNNING)
     obs = world.reset()
+    first_id = int(world.episode_id.min())  # not 0 when the world was reset before
     bar = tqdm(total=episodes, desc="episodes", disable=not progress, leave=False)
     while np.any(outcome == RUNNING):
         obs, _reward, terminated, truncated, info = world.step(policy(obs))
         ended = terminated | truncated
         policy.reset(ended)
-        ids = info["episode_id"]
+        ids = info["episode_id"] - first_id
         counted = ended & (ids < episodes)
         if counted.any():
             rows, target = np.flatnonzero(counted), ids[counted]

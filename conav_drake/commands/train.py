@@ -29,6 +29,8 @@ def add_parser(subparsers) -> None:
                         help="override whether humans avoid the robot and patient (crowd.react_to_robot)")
     parser.add_argument("--patient-velocity-noise", type=float, metavar="MPS",
                         help="override the observed gait velocity's noise std (observation.patient_velocity_noise_mps)")
+    parser.add_argument("--goal-input", choices=("goal", "waypoint"),
+                        help="override the robot node's goal (observation.goal_input): the goal, or the static map's waypoint")
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
@@ -66,7 +68,7 @@ def _cpu_model() -> str:
 
 
 def training_scenario(args):
-    from conav_drake.policy.runner import scenario_for_policy
+    from conav_drake.policy.runner import scenario_for_variant
     from conav_drake.world.config import scenario_config
 
     crowd_reacts = None if args.crowd_reacts is None else args.crowd_reacts == "yes"
@@ -75,10 +77,10 @@ def training_scenario(args):
         if args.humans is None:
             raise ConfigError("--humans-min needs --humans (the largest count)")
         scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
-    if args.patient_velocity_noise is not None:
-        observation = dataclasses.replace(scenario.observation, patient_velocity_noise_mps=args.patient_velocity_noise)
-        scenario = dataclasses.replace(scenario, observation=observation)
-    return scenario_for_policy(scenario, args.model)
+    overrides = {"patient_velocity_noise_mps": args.patient_velocity_noise, "goal_input": args.goal_input}
+    overrides = {key: value for key, value in overrides.items() if value is not None}
+    scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **overrides))
+    return scenario_for_variant(scenario, args.model)
 
 
 def run(args: argparse.Namespace) -> int:

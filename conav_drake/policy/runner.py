@@ -69,14 +69,35 @@ def policy_variant(name_or_path: str) -> str | None:
     return read_metadata(checkpoint_path(name_or_path))["network"].get("variant")
 
 
-def scenario_for_policy(scenario, name_or_path: str):
-    """The scenario with what the policy observes switched on: V2 reads the front-lidar vector."""
+# What a network was trained to read, so the evaluated scenario must give the same (a checkpoint
+# without a key predates it and used its default).
+_READ_OBSERVATION_FIELDS = ("lidar_beams", "lidar_format", "goal_input")
+
+
+def scenario_for_variant(scenario, variant: str | None):
+    """The scenario with what a network variant reads switched on: V2 reads the front-lidar vector."""
     import dataclasses
 
-    if policy_variant(name_or_path) == "v2" and not scenario.observation.lidar:
+    if variant == "v2" and not scenario.observation.lidar:
         observation = dataclasses.replace(scenario.observation, lidar=True)
         scenario = dataclasses.replace(scenario, observation=observation)
     return scenario
+
+
+def scenario_for_policy(scenario, name_or_path: str):
+    """The scenario a `--policy` value can run in: scenario_for_variant, and a learned policy gets
+    the lidar format and goal input it was trained with."""
+    import dataclasses
+
+    variant = policy_variant(name_or_path)
+    if variant is None:
+        return scenario
+    from conav_drake.policy.checkpoint import read_metadata
+
+    trained = read_metadata(checkpoint_path(name_or_path)).get("observation", {}).get("observation", {})
+    changes = {key: trained[key] for key in _READ_OBSERVATION_FIELDS if key in trained}
+    scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **changes))
+    return scenario_for_variant(scenario, variant)
 
 
 def checkpoint_path(name_or_path: str) -> Path:

@@ -228,6 +228,7 @@ class FreeFormConfig:
 
 
 LIDAR_FORMATS = ("ranges", "points")
+GOAL_INPUTS = ("goal", "waypoint")
 
 
 @dataclass(frozen=True)
@@ -248,6 +249,11 @@ class ObservationConfig:
     # ranges in the base frame and a heading that differs per episode, V2 had to learn to rotate
     # by the heading, and did not (docs/policy.md, session 3).
     lidar_format: str = "points"
+    # g_r in the robot node. "goal": the episode's goal (the paper). "waypoint": where the shortest
+    # path around the static map (known to a hospital robot) leads 1.5 m on, the goal once in
+    # sight; the same plan as the guide teacher's (navigation.robot_navigation_field), so a student
+    # knows on which side the teacher passes a piece of furniture. Same as "goal" without a map.
+    goal_input: str = "goal"
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 1.0, 360.0)
@@ -256,6 +262,8 @@ class ObservationConfig:
         check_range("lidar_max_range_m", self.lidar_max_range_m, 0.1, 100.0)
         if self.lidar_format not in LIDAR_FORMATS:
             raise ConfigError(f"lidar_format: must be one of {list(LIDAR_FORMATS)}, got {self.lidar_format!r}")
+        if self.goal_input not in GOAL_INPUTS:
+            raise ConfigError(f"goal_input: must be one of {list(GOAL_INPUTS)}, got {self.goal_input!r}")
 
 
 @dataclass(frozen=True)

@@ -133,22 +133,26 @@ class NavigationField:
         index = np.clip(index, 0, np.array(self.shape) - 1)
         return index[:, 0] * self.shape[1] + index[:, 1]
 
-    def direction(self, points: np.ndarray) -> np.ndarray:
-        """(B, 2) unit direction along the shortest path from each episode's point to its goal.
+    def waypoint(self, points: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """(B, 2) the point along the shortest path that each episode's point (B, 2) aims at.
 
         The point aims at the furthest of the next `lookahead_cells` path cells that it can see
-        (the straight line to it crosses reachable cells only), so it does not cut corners.
+        (the straight line to it crosses reachable cells only), so it does not cut corners; near
+        the goal that is the goal itself. `rows` are the episodes of `points` (all when None).
         """
-        rows = np.arange(len(points))
+        rows = np.arange(len(points)) if rows is None else np.asarray(rows)
         cell = self.next_cell[rows, self.cell_of(points)]
         aim, seeing = cell.copy(), np.ones(len(points), dtype=bool)
         for _ in range(self.lookahead_cells - 1):
             cell = self.next_cell[rows, cell]
             seeing &= self._in_sight(rows, points, self.centres[cell])
             aim = np.where(seeing, cell, aim)
-        at_goal = aim == self.goal_cell
-        target = np.where(at_goal[:, None], self.goals, self.centres[aim])
-        offset = target - points
+        at_goal = aim == self.goal_cell[rows]
+        return np.where(at_goal[:, None], self.goals[rows], self.centres[aim])
+
+    def direction(self, points: np.ndarray) -> np.ndarray:
+        """(B, 2) unit direction along the shortest path from each episode's point to its goal."""
+        offset = self.waypoint(points) - points
         length = np.linalg.norm(offset, axis=-1, keepdims=True)
         return offset / np.where(length > 0, length, 1.0)
 
@@ -159,6 +163,19 @@ class NavigationField:
         along = (points + t * (targets - points)).reshape(-1, 2)
         cells = self.cell_of(along).reshape(samples - 1, len(rows))
         return self.reachable[rows, cells].all(axis=0)
+
+
+# The robot's plans keep this far beyond the reward's static margin around its disc in tight spots
+# (and 40 cm more where there is room): room for an imitating student's error (docs/policy.md,
+# session 3). The guide's plan and the `waypoint` observation share it, so a student that reads the
+# waypoint sees the teacher's own route.
+ROBOT_PLAN_MARGIN_M = 0.15
+
+
+def robot_navigation_field(config, polygons: Polygons, map_margin_m: float = ROBOT_PLAN_MARGIN_M) -> NavigationField:
+    """The robot's planner for a ScenarioConfig's robot and reward and the episodes' `polygons`."""
+    margin = config.robot.radius_m + config.reward.static_distance_m + map_margin_m
+    return NavigationField(polygons, margin, margin + 0.4, lookahead_cells=15)
 
 
 def _grid_dijkstra(free: np.ndarray, cost: np.ndarray, source: int, resolution_m: float) -> np.ndarray:

@@ -3,6 +3,7 @@
 Keys (float32 unless noted):
 - "robot_node" (9,): [p_rx, p_ry, v_rx, v_ry, g_rx, g_ry, v_max, theta, rho_robot], the paper's
   x^t; positions and goal absolute (world frame), as DS-RNN's robot_node (px, py, r, gx, gy, v_pref, theta).
+  With `goal_input: waypoint` g_r is the static map's shortest path's waypoint instead of the goal.
 - "robot_temporal_edge" (4,): [p_rx, p_ry, v_rx, v_ry], absolute; DS-RNN's temporal edge is the
   velocity, the paper adds the position.
 - "spatial_edges" (N, 2): each human's believed position minus the robot's. A human in view is

@@ -26,7 +26,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from conav_drake.config import ConfigError
-from conav_drake.world.navigation import NavigationField
+from conav_drake.world.navigation import ROBOT_PLAN_MARGIN_M, robot_navigation_field
 from conav_drake.world.orca import OrcaConfig, orca_velocities
 
 
@@ -36,11 +36,11 @@ class Policy(Protocol):
     def reset(self, done: np.ndarray) -> None: ...
 
 
-def _goal_velocity(observation, speed: float, dt: float, direction: np.ndarray | None = None) -> np.ndarray:
-    """Towards the goal at `speed` (along `direction`, unit (B, 2), if given, else straight),
-    slowing so as to stop on it rather than overshoot."""
+def _goal_velocity(observation, speed: float, dt: float, direction: np.ndarray | None = None, goal: np.ndarray | None = None) -> np.ndarray:
+    """Towards the observed goal (or `goal` (B, 2), if given) at `speed` (along `direction`, unit
+    (B, 2), if given, else straight), slowing so as to stop on it rather than overshoot."""
     node = observation["robot_node"].astype(float)
-    to_goal = node[:, 4:6] - node[:, 0:2]
+    to_goal = (node[:, 4:6] if goal is None else goal) - node[:, 0:2]
     distance = np.linalg.norm(to_goal, axis=-1, keepdims=True)
     step_speed = np.minimum(speed, distance / dt)
     if direction is None:
@@ -120,11 +120,7 @@ class PatientFollowPolicy:
         self.max_step = acceleration_mps2 * world.config.dt_s
         self.planner = None
         if use_map and world.layout.has_obstacles:
-            # The path may come to map_margin_m of the reward's static margin around the robot's disc
-            # in tight spots and keeps 40 cm more where there is room.
-            margin = world.config.robot.radius_m + world.config.reward.static_distance_m
-            self.planner = NavigationField(world.polygons, margin + map_margin_m, margin + map_margin_m + 0.4,
-                                           lookahead_cells=15)
+            self.planner = robot_navigation_field(world.config, world.polygons, map_margin_m)
 
     def __call__(self, observation):
         w = self.world
@@ -133,7 +129,8 @@ class PatientFollowPolicy:
         if self.planner is not None:
             self.planner.update(w.robot_goal, w.polygons)
             direction = self.planner.direction(w.robot_position)
-        goal = _goal_velocity(observation, w.config.robot.max_speed_mps, dt, direction)
+        # The true goal, whatever the observation's goal input (ObservationConfig.goal_input) says.
+        goal = _goal_velocity(observation, w.config.robot.max_speed_mps, dt, direction, w.robot_goal)
         change = goal - w.robot_velocity
         size = np.linalg.norm(change, axis=-1, keepdims=True)
         goal = w.robot_velocity + change * np.minimum(1.0, self.max_step / np.where(size > 0, size, 1.0))
@@ -161,8 +158,8 @@ class GuidePolicy(OrcaPolicy):
     time_horizon_s = 2.0
     time_horizon_obst_s = 0.5
     # 15 cm beyond the 0.3 m that counts as a static collision, rather than ORCA's 1 cm: room for
-    # an imitating student's error (docs/policy.md, session 3).
-    map_margin_m = 0.15
+    # an imitating student's error (docs/policy.md, session 3); the same as its plan's.
+    map_margin_m = ROBOT_PLAN_MARGIN_M
     global_plan = True  # head along the navigation field's shortest path (else straight at the goal)
 
     def __init__(self, world):

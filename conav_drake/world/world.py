@@ -27,6 +27,7 @@ from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE, PATIENT_BOD
 from conav_drake.world.config import ScenarioConfig
 from conav_drake.world.geometry import Edges, Polygons, distance_to_obstacles, edges_of, inside_polygons, segments_for_raycast
 from conav_drake.world.observation import lidar_beam_angles, lidar_features, observation_spaces
+from conav_drake.world.navigation import robot_navigation_field
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
 from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
@@ -107,6 +108,9 @@ class CoNavWorld:
         self.human_present = np.zeros((b, n), dtype=bool)
         self.polygons = self.layout.obstacles(self.rng, b) if self.layout.has_obstacles else Polygons.empty(b)
         self.edges = edges_of(self.polygons)
+        # The robot node's waypoint source (ObservationConfig.goal_input), re-planned on reset.
+        uses_waypoint = config.observation.goal_input == "waypoint" and self.layout.has_obstacles
+        self.planner = robot_navigation_field(config, self.polygons) if uses_waypoint else None
         self.last_seen = np.zeros((b, n, 4))  # DS-RNN's belief: position and velocity of each human
         self.steps = np.zeros(b, dtype=int)
         self.episode_id = np.zeros(b, dtype=int)
@@ -348,11 +352,15 @@ class CoNavWorld:
         self.last_seen[rows] = seen
         position, velocity = self.robot_position[rows], self.robot_velocity[rows]
         m = len(rows)
+        goal = self.robot_goal[rows]
+        if self.planner is not None:
+            self.planner.update(self.robot_goal, self.polygons)
+            goal = self.planner.waypoint(position, rows)
         robot_node = np.concatenate(
             [
                 position,
                 velocity,
-                self.robot_goal[rows],
+                goal,
                 np.full((m, 1), config.robot.max_speed_mps),
                 self.robot_heading[rows, None],
                 np.full((m, 1), config.robot.radius_m),

@@ -46,3 +46,22 @@ def test_corrupt_and_foreign_files(tmp_path):
     save_file({"x": torch.zeros(2)}, str(foreign))
     with pytest.raises(CheckpointError, match="not a conav-drake policy checkpoint"):
         load_policy(foreign)
+
+
+def test_a_policy_runs_with_the_observation_it_was_trained_on(tmp_path):
+    # What the network reads (lidar format, goal input) comes from its checkpoint, whatever the
+    # scenario file says; the rest of the scenario is the caller's.
+    import dataclasses
+
+    from conav_drake.config import to_dict
+    from conav_drake.policy.runner import scenario_for_policy
+    from conav_drake.world.config import scenario_config
+
+    ward = scenario_config("ward_crossing")
+    trained = dataclasses.replace(ward, observation=dataclasses.replace(ward.observation, lidar_format="ranges", goal_input="waypoint"))
+    path = tmp_path / "v2.safetensors"
+    save_policy(path, CoNavNetwork(NetworkConfig(variant="v2")), observation=to_dict(trained))
+    evaluated = scenario_for_policy(dataclasses.replace(ward, humans=10), str(path))
+    assert evaluated.humans == 10
+    assert (evaluated.observation.lidar, evaluated.observation.lidar_format, evaluated.observation.goal_input) == (True, "ranges", "waypoint")
+    assert scenario_for_policy(ward, "orca") is ward

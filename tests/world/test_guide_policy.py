@@ -1,5 +1,6 @@
 """The privileged `guide` teacher: ORCA around the patient-following command, map-aware."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -59,3 +60,16 @@ def test_evaluate_cli_crowd_reacts_override(tmp_path):
     # Humans that step aside are run into less often by a robot that drives straight at its goal.
     assert out["yes"]["collision_dynamic"] < out["no"]["collision_dynamic"]
     assert np.isfinite(out["yes"]["success"])
+
+
+def test_the_guide_drives_the_same_whatever_goal_the_observation_shows():
+    # It reads the true goal and plans itself, so a student's waypoint input does not change its labels.
+    scenario = scenario_config("ward_crossing", humans=3, crowd_reacts=True)
+    waypoint = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, goal_input="waypoint"))
+    outcomes = []
+    for config in (scenario, waypoint):
+        world = CoNavWorld(config, 8, seed=5)
+        records = run_episodes(world, make_policy("guide", world), 16)
+        outcomes.append((records["outcome"], records["nav_time_s"]))
+    np.testing.assert_array_equal(outcomes[0][0], outcomes[1][0])
+    np.testing.assert_array_equal(outcomes[0][1], outcomes[1][1])

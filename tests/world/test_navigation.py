@@ -107,3 +107,45 @@ def test_an_impassable_layout_is_a_clear_error():
                                  placement_restarts=2)
     with pytest.raises(ConfigError, match="passage_margin_m"):
         CoNavWorld(narrow, 4, seed=0).reset()
+
+
+def test_the_waypoint_leads_through_the_gap_and_is_the_goal_once_in_sight():
+    polygons = room_with_a_wall(gap_m=2.0)
+    field = NavigationField(polygons, clearance_m=0.6, lookahead_cells=15)
+    goal = np.array([[3.0, -2.0]])
+    field.update(goal, polygons)
+    behind_the_wall = field.waypoint(np.array([[-1.0, -2.0]]))[0]
+    assert behind_the_wall[1] > -2.0 + 0.5 and behind_the_wall[0] < 0.0  # up towards the gap, not through the wall
+    np.testing.assert_array_equal(field.waypoint(np.array([[2.5, -2.0]]))[0], goal[0])
+    point = np.array([[-1.0, -2.0]])
+    offset = behind_the_wall - point[0]
+    np.testing.assert_allclose(field.direction(point)[0], offset / np.linalg.norm(offset))
+
+
+def with_goal_input(scenario, goal_input: str):
+    return dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, goal_input=goal_input))
+
+
+def test_the_waypoint_goal_input_replaces_g_r_with_the_plans_waypoint():
+    scenario = scenario_config("ward_crossing", humans=2)
+    plain = CoNavWorld(scenario, 4, seed=1)
+    planned = CoNavWorld(with_goal_input(scenario, "waypoint"), 4, seed=1)
+    goal_obs, waypoint_obs = plain.reset(seed=1), planned.reset(seed=1)
+    np.testing.assert_array_equal(goal_obs["robot_node"][:, 4:6], plain.robot_goal.astype(np.float32))
+    for key in goal_obs:  # everything else is the same episode
+        if key != "robot_node":
+            np.testing.assert_array_equal(goal_obs[key], waypoint_obs[key])
+    waypoints = waypoint_obs["robot_node"][:, 4:6].astype(float)
+    start, goal = planned.robot_position, planned.robot_goal
+    ahead = np.linalg.norm(waypoints - start, axis=-1)
+    assert np.all(ahead <= np.linalg.norm(goal - start, axis=-1) + 1e-6)
+    assert np.all(ahead > 0.5)  # a point along the way, not the robot itself
+    # Without a map the waypoint is the goal: circle crossing observes the same either way.
+    circle = scenario_config("circle_crossing", humans=2)
+    np.testing.assert_array_equal(CoNavWorld(circle, 2, seed=0).reset(seed=0)["robot_node"],
+                                  CoNavWorld(with_goal_input(circle, "waypoint"), 2, seed=0).reset(seed=0)["robot_node"])
+
+
+def test_a_bad_goal_input_names_the_field_and_the_choices():
+    with pytest.raises(ConfigError, match=r"goal_input: must be one of \['goal', 'waypoint'\]"):
+        with_goal_input(scenario_config("ward_crossing"), "subgoal")
