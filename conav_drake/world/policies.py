@@ -21,7 +21,8 @@ patient models under a robot that does the best it can to keep contact (docs/wor
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 

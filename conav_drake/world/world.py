@@ -25,13 +25,26 @@ import numpy as np
 from conav_drake.config import ConfigError
 from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE, PATIENT_BODY_RADIUS_M, PATIENT_REACH_M
 from conav_drake.world.config import ScenarioConfig
-from conav_drake.world.geometry import Edges, Polygons, distance_to_obstacles, edges_of, inside_polygons, segments_for_raycast
-from conav_drake.world.observation import lidar_beam_angles, lidar_features, observation_spaces
+from conav_drake.world.geometry import (
+    Edges,
+    Polygons,
+    distance_to_obstacles,
+    edges_of,
+    inside_polygons,
+    segments_for_raycast,
+)
 from conav_drake.world.navigation import robot_navigation_field
+from conav_drake.world.observation import lidar_beam_angles, lidar_features, observation_spaces
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
 from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
-from conav_drake.world.scenarios import PARKED_POSITION_M, InitialStatePool, clear_of_obstacles, make_layout, valid_candidates
+from conav_drake.world.scenarios import (
+    PARKED_POSITION_M,
+    InitialStatePool,
+    clear_of_obstacles,
+    make_layout,
+    valid_candidates,
+)
 from conav_drake.world.social_force import social_force_velocities
 
 # DS-RNN's ORCA adds this to every radius on top of the safety space (crowd_nav/policy/orca.py).

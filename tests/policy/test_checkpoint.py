@@ -1,7 +1,13 @@
 import pytest
 import torch
 
-from conav_drake.policy.checkpoint import CheckpointError, load_policy, load_weights_into, read_metadata, save_policy
+from conav_drake.policy.checkpoint import (
+    CheckpointError,
+    load_policy,
+    load_weights_into,
+    read_metadata,
+    save_policy,
+)
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig
 
 
