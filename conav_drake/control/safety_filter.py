@@ -5,6 +5,7 @@ Each tick it solves, over the base velocity u (world frame, m/s) and slacks s >=
     minimise   |u - u_policy|^2 + sum_i (w_col s_i + q s_i^2) + (w_con s_c + q s_c^2)
     subject to n_i . u + s_i >= n_i . v_i - gamma_col h_i / dt                 (collision rows i)
                m_k . (d + (u - v_p) dt) <= rho cos(pi/K_c) + s_c dt       (contact rows k = 1..K_c)
+               m'_k . (d + u dt) <= rho' cos(pi/K_c) + s_c dt              (pause rows k = 1..K_c)
                e_k . u <= v_cap cos(pi/K_s)                                 (speed rows, hard)
 
 Where the rows come from (discrete-time control barrier functions, h(t+dt) >= (1 - gamma) h(t),
@@ -25,6 +26,12 @@ handle moves with the base's translation):
   with one vertex towards u_policy. Inscribed means conservative: along the edge normals the
   polygon reaches only rho cos(pi/K_c) (7.6 % less for the default K_c = 8), at the vertices
   (including the one towards u_policy) the full rho.
+- Contact if the patient pauses (`contact_pause_decay`, None: no such rows): the same polygon for
+  v_p = 0 with its own decay gamma' (default 1: the worst case may use the whole margin,
+  h(t+dt) >= 0). A patient's next step lies between pausing and walking on, and the disc
+  condition is convex in v_p, so both polygons together keep contact for any velocity between.
+  The gait estimate cannot foresee a pause: without these rows a robot at 1 m/s opens the
+  0.25 m contact distance in the one tick a pause takes to show (docs/control.md, session 4).
 - Speed: |u| <= v_cap is the inscribed regular K_s-gon with one vertex along u_policy, so a
   command that is only too fast is scaled back to exactly v_cap; in other directions the cap is
   between v_cap cos(pi/K_s) and v_cap (at most 7.6 % lower for K_s = 8). v_cap is max_speed_mps,
@@ -183,6 +190,8 @@ class SafetyFilterConfig:
     speed_limits: list[SpeedLimit] = dataclasses.field(default_factory=lambda: [SpeedLimit(1.2, 0.4)])
     speed_polygon_sides: int = 8
     contact_polygon_sides: int = 8
+    # gamma of the contact CBF if the patient pauses over the tick; None: no pause rows.
+    contact_pause_decay: float | None = 1.0
     max_humans: int = 8  # the nearest ones by edge distance get a row each
     max_obstacles: int = 8  # nearest obstacle points / segment closest points
     # Linear (exact-penalty) slack weights, per m/s of violation: collisions outrank contact.
@@ -204,6 +213,8 @@ class SafetyFilterConfig:
         check_positive("dt_s", self.dt_s)
         check_range("collision_decay", self.collision_decay, 1e-6, 1.0)
         check_range("contact_decay", self.contact_decay, 1e-6, 1.0)
+        if self.contact_pause_decay is not None:
+            check_range("contact_pause_decay", self.contact_pause_decay, 1e-6, 1.0)
         check_range("human_margin_m", self.human_margin_m, 0.0)
         check_range("obstacle_margin_m", self.obstacle_margin_m, 0.0)
         check_positive("contact_distance_m", self.contact_distance_m)
@@ -229,7 +240,8 @@ class SafetyFilterConfig:
 class LinearConstraints:
     """The filter's hard constraints at one tick, all in the form a u >= b (rows with b = -inf are unused).
 
-    Rows are ordered [collision (max_humans + max_obstacles), contact (K_c), speed (K_s)].
+    Rows are ordered [collision (max_humans + max_obstacles), contact (K_c, and K_c pause rows
+    with contact_pause_decay), speed (K_s)].
     """
 
     a: np.ndarray  # (m, 2)
@@ -363,8 +375,9 @@ class SafetyFilter:
         self._num_collision = c.max_humans + c.max_obstacles
         self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
         self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
-        self._num_rows = self._num_collision + c.contact_polygon_sides + c.speed_polygon_sides
-        self._speed_start = self._num_collision + c.contact_polygon_sides  # rows before it can be screened
+        self._num_contact = c.contact_polygon_sides * (1 if c.contact_pause_decay is None else 2)
+        self._num_rows = self._num_collision + self._num_contact + c.speed_polygon_sides
+        self._speed_start = self._num_collision + self._num_contact  # rows before it can be screened
         # The rows a = -normal of both polygons with a vertex at angle 0; each tick turns them
         # towards its vertex direction (negating before or after turning gives the same bits).
         self._contact_base = -regular_polygon_normals(c.contact_polygon_sides, 0.0)
@@ -375,8 +388,8 @@ class SafetyFilter:
     def _setup(self) -> _Slot:
         """One episode's OSQP pair with fixed sparsity and placeholder values, set up once."""
         c = self.config
-        nc, kc, m = self._num_collision, c.contact_polygon_sides, self._num_rows
-        ns = nc + 1  # one slack per collision row, one for the whole contact polygon
+        nc, kc, m = self._num_collision, self._num_contact, self._num_rows
+        ns = nc + 1  # one slack per collision row, one for all contact rows
         # The soft problem. Exact (L1) penalty on the slacks plus a small quadratic term: the weights
         # rank collisions above contact, and P stays well conditioned for ADMM (a huge quadratic
         # weight made OSQP need thousands of iterations).
@@ -438,6 +451,26 @@ class SafetyFilter:
         b += [-_INF] * unused
         return min(gaps, default=math.inf)
 
+    def _contact_rows(self, ax, ay, b, decay, dx, dy, distance, vx, vy, ux, uy, patient_known) -> None:
+        """Appends the K_c rows of the contact polygon for a patient velocity (vx, vy) and CBF decay.
+
+        The polygon is inscribed in the CBF disc (in u) around v_p - d/dt, with a vertex pointing
+        from the disc's centre towards u_policy, where the projection onto the disc lands when the
+        contact rows alone are active.
+        """
+        c = self.config
+        dt = c.dt_s
+        rho = decay * (c.contact_distance_m - c.contact_margin_m) + (1.0 - decay) * distance
+        contact_x, contact_y = _turned(self._contact_base, uy - (vy - dy / dt), ux - (vx - dx / dt))
+        ax += contact_x
+        ay += contact_y
+        if patient_known:  # (m.d - rho cos(pi/K_c)) / dt - m.v_p with the outward normal m = -a
+            shrunk = rho * self._contact_shrink
+            b += [(-(rx * dx + ry * dy) - shrunk) / dt + (rx * vx + ry * vy)
+                  for rx, ry in zip(contact_x, contact_y)]
+        else:
+            b += [-_INF] * c.contact_polygon_sides
+
     def _rows(self, episode: _Episode, ux: float, uy: float) -> tuple[list, list, list, float]:
         """The hard rows a u >= b of one tick (module docstring gives their form) as float lists
         a_x, a_y, b in the row order of LinearConstraints, and the speed cap."""
@@ -458,26 +491,15 @@ class SafetyFilter:
                   for *segment, ok in zip(x0, y0, x1, y1, segment_mask or _ALL) if ok]
         self._collision_rows(ax, ay, b, c.max_obstacles, x, y, radius, discs)
 
-        # Contact rows: the inscribed polygon of the CBF disc (in u) around v_p - d/dt, with a
-        # vertex pointing from the disc's centre towards u_policy, where the projection onto the
-        # disc lands when the contact row alone is active.
+        # Contact rows for the estimated gait velocity, then for a pause (v_p = 0).
         cos_h, sin_h = math.cos(heading), math.sin(heading)
         hx, hy = handle_in_base
         px, py = patient
         dx, dy = x + (cos_h * hx - sin_h * hy) - px, y + (sin_h * hx + cos_h * hy) - py
-        vx, vy = patient_velocity
-        dt = c.dt_s
-        rho = (c.contact_decay * (c.contact_distance_m - c.contact_margin_m)
-               + (1.0 - c.contact_decay) * math.sqrt(dx * dx + dy * dy))
-        contact_x, contact_y = _turned(self._contact_base, uy - (vy - dy / dt), ux - (vx - dx / dt))
-        ax += contact_x
-        ay += contact_y
-        if patient_known:  # (m.d - rho cos(pi/K_c)) / dt - m.v_p with the outward normal m = -a
-            shrunk = rho * self._contact_shrink
-            b += [(-(rx * dx + ry * dy) - shrunk) / dt + (rx * vx + ry * vy)
-                  for rx, ry in zip(contact_x, contact_y)]
-        else:
-            b += [-_INF] * c.contact_polygon_sides
+        distance = math.sqrt(dx * dx + dy * dy)
+        self._contact_rows(ax, ay, b, c.contact_decay, dx, dy, distance, *patient_velocity, ux, uy, patient_known)
+        if c.contact_pause_decay is not None:
+            self._contact_rows(ax, ay, b, c.contact_pause_decay, dx, dy, distance, 0.0, 0.0, ux, uy, patient_known)
 
         # Speed rows, a vertex along u_policy: a command that is only too fast is scaled back to
         # exactly v_cap. The gap the speed table uses has no safety margin in it.
@@ -500,7 +522,7 @@ class SafetyFilter:
         u_policy = check_velocity("u_policy", u_policy)
         ax, ay, b, cap = self._rows(_Episode.of_state(state), *u_policy.tolist())
         return LinearConstraints(np.stack([ax, ay], axis=1), np.array(b), self._num_collision,
-                                 self.config.contact_polygon_sides, cap)
+                                 self._num_contact, cap)
 
     # --- ticks ---------------------------------------------------------------------------------
     def filter(self, state: CoNavState, u_policy) -> FilterResult:

@@ -82,6 +82,24 @@ def test_contact_constraint_holds_back_a_robot_that_would_leave_the_patient():
     assert result.u[0] < 1.0
 
 
+def test_pause_rows_keep_contact_even_if_the_patient_stops_for_the_tick():
+    # A patient walking with the robot at 1 m/s: the gait estimate alone lets the robot go on at
+    # 1 m/s, which opens 0.25 m in one tick if the patient pauses. The pause rows keep both cases.
+    state = scene(patient_position=list(scene().handle_position()), patient_velocity=[1.0, 0.0])
+    handle, dt = state.handle_position(), 0.25
+    radius = SafetyFilterConfig().contact_distance_m - SafetyFilterConfig().contact_margin_m
+    walking_only = SafetyFilter(SafetyFilterConfig(speed_limits=[], contact_pause_decay=None)).filter(state, [1.0, 0.0])
+    assert walking_only.outcome == "pass" and np.linalg.norm(walking_only.u * dt) > radius
+    result = SafetyFilter(SafetyFilterConfig(speed_limits=[])).filter(state, [1.0, 0.0])
+    assert result.outcome == "optimal" and result.max_violation <= 1e-4
+    for patient_velocity in ([0.0, 0.0], [0.5, 0.0], [1.0, 0.0]):  # paused, in between, walking on
+        d_next = handle + result.u * dt - (state.patient_position + np.array(patient_velocity) * dt)
+        assert np.linalg.norm(d_next) <= radius + 1e-4 * dt
+    assert 0.8 < result.u[0] < 1.0  # slower, not stopped
+    with pytest.raises(ConfigError, match="contact_pause_decay"):
+        SafetyFilterConfig(contact_pause_decay=0.0)
+
+
 def test_infeasible_scene_returns_the_flagged_relaxation_or_the_brake_and_never_raises():
     # A human overlapping the robot and walking into it faster than the 0.4 m/s cap allows to flee.
     state = scene(human_positions=[[0.8, 0.0]], human_velocities=[[-1.2, 0.0]], human_radii=[0.3])
@@ -149,8 +167,9 @@ def test_config_errors_name_the_field():
     assert config.speed_limits[0].max_speed_mps == 0.5
 
 
-def test_matches_the_exact_solver_on_closed_loop_problems(capfd):
-    f = SafetyFilter()
+@pytest.mark.parametrize("pause_decay", [1.0, None])
+def test_matches_the_exact_solver_on_closed_loop_problems(capfd, pause_decay):
+    f = SafetyFilter(SafetyFilterConfig(contact_pause_decay=pause_decay))
     checked = []
 
     def controller(state, u_policy, goal):
@@ -166,7 +185,8 @@ def test_matches_the_exact_solver_on_closed_loop_problems(capfd):
     errors = np.array([c[0] for c in checked])
     violations = np.array([c[1] for c in checked])
     assert len(checked) > 100
-    assert {"optimal", "pass"} <= {c[2] for c in checked}
+    # The sampled policies drive at v_max, beyond what the pause rows allow: then every tick is solved.
+    assert ({"optimal"} if pause_decay else {"optimal", "pass"}) <= {c[2] for c in checked}
     assert errors.max() <= 1e-4
     assert violations.max() <= 1e-4
     assert capfd.readouterr().out == ""  # OSQP prints nothing
