@@ -6,6 +6,7 @@ Each tick it solves, over the base velocity u (world frame, m/s) and slacks s >=
     subject to n_i . u + s_i >= n_i . v_i - gamma_col h_i / dt                 (collision rows i)
                m_k . (d + (u - v_p) dt) <= rho cos(pi/K_c) + s_c dt       (contact rows k = 1..K_c)
                m'_k . (d + u dt) <= rho' cos(pi/K_c) + s_c dt              (pause rows k = 1..K_c)
+               m"_k . (d + (u - v_r - k_p d) dt) <= rho" cos(pi/K_c) + s_c dt  (led rows k = 1..K_c)
                e_k . u <= v_cap cos(pi/K_s)                                 (speed rows, hard)
 
 Where the rows come from (discrete-time control barrier functions, h(t+dt) >= (1 - gamma) h(t),
@@ -32,6 +33,11 @@ handle moves with the base's translation):
   condition is convex in v_p, so both polygons together keep contact for any velocity between.
   The gait estimate cannot foresee a pause: without these rows a robot at 1 m/s opens the
   0.25 m contact distance in the one tick a pause takes to show (docs/control.md, session 4).
+- Contact if the patient is led by the handle (`contact_led_decay`, None: no such rows): the
+  polygon for v_p = v_r + k_p d, the base's velocity now (which the patient feels, a reaction
+  time late) plus the patient's correction of the offset (k_p = `patient_led_gain_per_s`, the
+  coupled patient model's tracking gain). The gait estimate is the patient's last step; a robot
+  that turns sharply leaves a led patient walking on along its old heading for that tick.
 - Speed: |u| <= v_cap is the inscribed regular K_s-gon with one vertex along u_policy, so a
   command that is only too fast is scaled back to exactly v_cap; in other directions the cap is
   between v_cap cos(pi/K_s) and v_cap (at most 7.6 % lower for K_s = 8). v_cap is max_speed_mps,
@@ -192,6 +198,11 @@ class SafetyFilterConfig:
     contact_polygon_sides: int = 8
     # gamma of the contact CBF if the patient pauses over the tick; None: no pause rows.
     contact_pause_decay: float | None = 1.0
+    # gamma of the contact CBF for a patient led by the handle: the base's current velocity plus
+    # patient_led_gain_per_s times the handle offset (the coupled patient model's tracking gain,
+    # docs/world.md); None: no such rows.
+    contact_led_decay: float | None = 0.5
+    patient_led_gain_per_s: float = 2.0
     max_humans: int = 8  # the nearest ones by edge distance get a row each
     max_obstacles: int = 8  # nearest obstacle points / segment closest points
     # Linear (exact-penalty) slack weights, per m/s of violation: collisions outrank contact.
@@ -213,8 +224,10 @@ class SafetyFilterConfig:
         check_positive("dt_s", self.dt_s)
         check_range("collision_decay", self.collision_decay, 1e-6, 1.0)
         check_range("contact_decay", self.contact_decay, 1e-6, 1.0)
-        if self.contact_pause_decay is not None:
-            check_range("contact_pause_decay", self.contact_pause_decay, 1e-6, 1.0)
+        for name in ("contact_pause_decay", "contact_led_decay"):
+            if getattr(self, name) is not None:
+                check_range(name, getattr(self, name), 1e-6, 1.0)
+        check_range("patient_led_gain_per_s", self.patient_led_gain_per_s, 0.0, 10.0)
         check_range("human_margin_m", self.human_margin_m, 0.0)
         check_range("obstacle_margin_m", self.obstacle_margin_m, 0.0)
         check_positive("contact_distance_m", self.contact_distance_m)
@@ -240,8 +253,8 @@ class SafetyFilterConfig:
 class LinearConstraints:
     """The filter's hard constraints at one tick, all in the form a u >= b (rows with b = -inf are unused).
 
-    Rows are ordered [collision (max_humans + max_obstacles), contact (K_c, and K_c pause rows
-    with contact_pause_decay), speed (K_s)].
+    Rows are ordered [collision (max_humans + max_obstacles), contact (K_c for the gait estimate,
+    then K_c each for a pause and a led patient when configured), speed (K_s)].
     """
 
     a: np.ndarray  # (m, 2)
@@ -311,6 +324,7 @@ class _Episode(NamedTuple):
     patient_known: bool
     patient_velocity: list
     handle_in_base: list
+    robot_velocity: list
 
     @staticmethod
     def of_state(state: CoNavState) -> _Episode:
@@ -321,7 +335,7 @@ class _Episode(NamedTuple):
             state.human_positions.T.tolist(), state.human_velocities.T.tolist(), state.human_radii.tolist(),
             state.human_mask.tolist(), state.obstacle_points.T.tolist(), None,
             state.obstacle_segments.T.tolist(), None, patient, known, state.patient_velocity.tolist(),
-            state.handle_in_base.tolist(),
+            state.handle_in_base.tolist(), state.robot_velocity.tolist(),
         )
 
     @staticmethod
@@ -375,7 +389,8 @@ class SafetyFilter:
         self._num_collision = c.max_humans + c.max_obstacles
         self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
         self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
-        self._num_contact = c.contact_polygon_sides * (1 if c.contact_pause_decay is None else 2)
+        cases = 1 + (c.contact_pause_decay is not None) + (c.contact_led_decay is not None)
+        self._num_contact = c.contact_polygon_sides * cases
         self._num_rows = self._num_collision + self._num_contact + c.speed_polygon_sides
         self._speed_start = self._num_collision + self._num_contact  # rows before it can be screened
         # The rows a = -normal of both polygons with a vertex at angle 0; each tick turns them
@@ -476,7 +491,7 @@ class SafetyFilter:
         a_x, a_y, b in the row order of LinearConstraints, and the speed cap."""
         c = self.config
         (robot, heading, radius, humans, human_velocities, human_radii, human_mask, points, point_mask,
-         segments, segment_mask, patient, patient_known, patient_velocity, handle_in_base) = episode
+         segments, segment_mask, patient, patient_known, patient_velocity, handle_in_base, robot_velocity) = episode
         x, y = robot
         ax, ay, b = [], [], []
         # Collision rows: the nearest humans, then the nearest obstacle points (velocity 0).
@@ -491,7 +506,7 @@ class SafetyFilter:
                   for *segment, ok in zip(x0, y0, x1, y1, segment_mask or _ALL) if ok]
         self._collision_rows(ax, ay, b, c.max_obstacles, x, y, radius, discs)
 
-        # Contact rows for the estimated gait velocity, then for a pause (v_p = 0).
+        # Contact rows for the estimated gait velocity, a pause (v_p = 0) and a patient led by the handle.
         cos_h, sin_h = math.cos(heading), math.sin(heading)
         hx, hy = handle_in_base
         px, py = patient
@@ -500,6 +515,10 @@ class SafetyFilter:
         self._contact_rows(ax, ay, b, c.contact_decay, dx, dy, distance, *patient_velocity, ux, uy, patient_known)
         if c.contact_pause_decay is not None:
             self._contact_rows(ax, ay, b, c.contact_pause_decay, dx, dy, distance, 0.0, 0.0, ux, uy, patient_known)
+        if c.contact_led_decay is not None:
+            gain = c.patient_led_gain_per_s
+            led_x, led_y = robot_velocity[0] + gain * dx, robot_velocity[1] + gain * dy
+            self._contact_rows(ax, ay, b, c.contact_led_decay, dx, dy, distance, led_x, led_y, ux, uy, patient_known)
 
         # Speed rows, a vertex along u_policy: a command that is only too fast is scaled back to
         # exactly v_cap. The gap the speed table uses has no safety margin in it.

@@ -66,6 +66,7 @@ def closed_loop_problems(rng: np.random.Generator, ticks: int, controller, episo
                     **state.__dict__,
                     "patient_position": patient + rng.normal(0.0, 0.03, size=2),
                     "patient_velocity": patient_velocity,
+                    "robot_velocity": u_applied,
                 }
             )
             to_goal = goal - robot

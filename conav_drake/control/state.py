@@ -42,6 +42,8 @@ class CoNavState:
         distance to the handle is the paper's d_pr (contact when <= CONTACT_DISTANCE_M).
       patient_velocity (2,): the estimated gait velocity (the EKF's output).
       handle_in_base (2,): the handle point in the robot frame {R} (x, y of HANDLE_IN_BASE).
+      robot_velocity (2,): the base's velocity now (the command of the last tick), which a
+        patient led by the handle follows (the filter's `contact_led_decay` rows).
     """
 
     robot_position: np.ndarray
@@ -56,6 +58,7 @@ class CoNavState:
     patient_position: np.ndarray | None = None
     patient_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     handle_in_base: np.ndarray = dataclasses.field(default_factory=lambda: np.asarray(HANDLE_IN_BASE[:2]))
+    robot_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         def put(name: str, value) -> None:
@@ -88,6 +91,7 @@ class CoNavState:
             put("patient_position", _as_array("patient_position", self.patient_position, (2,)))
         put("patient_velocity", _as_array("patient_velocity", self.patient_velocity, (2,)))
         put("handle_in_base", _as_array("handle_in_base", self.handle_in_base, (2,)))
+        put("robot_velocity", _as_array("robot_velocity", self.robot_velocity, (2,)))
 
     def handle_position(self) -> np.ndarray:
         """The handle in the world frame: robot position + R(heading) handle_in_base."""
@@ -141,6 +145,7 @@ class CoNavBatch:
     patient_known: np.ndarray
     patient_velocity: np.ndarray
     handle_in_base: np.ndarray
+    robot_velocity: np.ndarray
 
     @property
     def size(self) -> int:
@@ -150,7 +155,7 @@ class CoNavBatch:
     def from_arrays(*, robot_position, robot_heading, robot_radius, human_positions, human_velocities,
                     human_radii, human_mask, obstacle_segments, segment_mask, patient_position,
                     patient_velocity, patient_known=None, obstacle_points=None, point_mask=None,
-                    handle_in_base=None) -> "CoNavBatch":
+                    handle_in_base=None, robot_velocity=None) -> "CoNavBatch":
         robot_position = _as_array("robot_position", robot_position, (None, 2))
         b = len(robot_position)
         human_positions = _as_array("human_positions", human_positions, (b, None, 2))
@@ -178,6 +183,7 @@ class CoNavBatch:
                 "handle_in_base", np.broadcast_to(HANDLE_IN_BASE[:2] if handle_in_base is None else handle_in_base, (b, 2)),
                 (b, 2),
             ),
+            robot_velocity=_as_array("robot_velocity", np.zeros((b, 2)) if robot_velocity is None else robot_velocity, (b, 2)),
         )
         if np.any(batch.robot_radius <= 0):
             raise ValueError(f"robot_radius: must be > 0, got {batch.robot_radius!r}")
@@ -227,6 +233,7 @@ class CoNavBatch:
             patient_known=known,
             patient_velocity=np.stack([s.patient_velocity for s in states]),
             handle_in_base=np.stack([s.handle_in_base for s in states]),
+            robot_velocity=np.stack([s.robot_velocity for s in states]),
         )
 
     @staticmethod
@@ -249,6 +256,7 @@ class CoNavBatch:
             patient_known=np.array([known]),
             patient_velocity=state.patient_velocity[None],
             handle_in_base=state.handle_in_base[None],
+            robot_velocity=state.robot_velocity[None],
         )
 
     def handle_positions(self) -> np.ndarray:

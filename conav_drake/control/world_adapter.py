@@ -65,6 +65,7 @@ def episode_batch(world, observation, human_source: HumanSource = "truth",
         patient_position=world.patient_position,
         patient_velocity=np.asarray(observation["patient_velocity"], dtype=float),
         handle_in_base=np.asarray(HANDLE_IN_BASE[:2]),
+        robot_velocity=world.robot_velocity,
     )
 
 
@@ -90,6 +91,7 @@ def episode_states(world, observation, human_source: HumanSource = "truth",
                 patient_position=world.patient_position[b],
                 patient_velocity=gait[b],
                 handle_in_base=np.asarray(HANDLE_IN_BASE[:2]),
+                robot_velocity=world.robot_velocity[b],
             )
         )
     return states

@@ -81,6 +81,7 @@ class SafetyFilter(LeafSystem):
             obstacle_segments=self._segments,
             patient_position=patient[:2] if known else None,
             patient_velocity=patient[2:] if known else np.zeros(2),
+            robot_velocity=robot[2:],
         )
 
     @timed

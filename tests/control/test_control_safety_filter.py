@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -85,10 +86,11 @@ def test_contact_constraint_holds_back_a_robot_that_would_leave_the_patient():
 def test_pause_rows_keep_contact_even_if_the_patient_stops_for_the_tick():
     # A patient walking with the robot at 1 m/s: the gait estimate alone lets the robot go on at
     # 1 m/s, which opens 0.25 m in one tick if the patient pauses. The pause rows keep both cases.
-    state = scene(patient_position=list(scene().handle_position()), patient_velocity=[1.0, 0.0])
+    state = scene(patient_position=list(scene().handle_position()), patient_velocity=[1.0, 0.0], robot_velocity=[1.0, 0.0])
     handle, dt = state.handle_position(), 0.25
     radius = SafetyFilterConfig().contact_distance_m - SafetyFilterConfig().contact_margin_m
-    walking_only = SafetyFilter(SafetyFilterConfig(speed_limits=[], contact_pause_decay=None)).filter(state, [1.0, 0.0])
+    walking_only = SafetyFilter(SafetyFilterConfig(speed_limits=[], contact_pause_decay=None, contact_led_decay=None)
+                                ).filter(state, [1.0, 0.0])
     assert walking_only.outcome == "pass" and np.linalg.norm(walking_only.u * dt) > radius
     result = SafetyFilter(SafetyFilterConfig(speed_limits=[])).filter(state, [1.0, 0.0])
     assert result.outcome == "optimal" and result.max_violation <= 1e-4
@@ -98,6 +100,25 @@ def test_pause_rows_keep_contact_even_if_the_patient_stops_for_the_tick():
     assert 0.8 < result.u[0] < 1.0  # slower, not stopped
     with pytest.raises(ConfigError, match="contact_pause_decay"):
         SafetyFilterConfig(contact_pause_decay=0.0)
+
+
+def test_led_rows_keep_a_sharp_turn_from_leaving_the_patient_behind():
+    # The base walks north with the patient; the policy turns east at once. The gait estimate
+    # (north, 1 m/s) allows it within the contact disc; a patient led by the handle feels the
+    # northward base a reaction time late and walks on north, so the led rows limit the turn.
+    config = SafetyFilterConfig(speed_limits=[], contact_pause_decay=None)
+    hands = scene().handle_position() - [0.0, 0.05]
+    state = scene(patient_position=hands, patient_velocity=[0.0, 1.0], robot_velocity=[0.0, 1.0])
+    d = state.handle_position() - hands
+    result = SafetyFilter(config).filter(state, [1.0, 0.0])
+    assert result.outcome == "optimal" and result.max_violation <= 1e-4
+    led_velocity = np.array([0.0, 1.0]) + config.patient_led_gain_per_s * d
+    d_next = d + (result.u - led_velocity) * config.dt_s
+    rho = config.contact_led_decay * (config.contact_distance_m - config.contact_margin_m) + (1 - config.contact_led_decay) * np.linalg.norm(d)
+    assert np.linalg.norm(d_next) <= rho + 1e-4 * config.dt_s
+    assert result.u[1] > 0.3  # keeps going north for now rather than turning on the spot
+    unled = SafetyFilter(dataclasses.replace(config, contact_led_decay=None)).filter(state, [1.0, 0.0])
+    assert unled.u[1] < result.u[1]
 
 
 def test_infeasible_scene_returns_the_flagged_relaxation_or_the_brake_and_never_raises():
