@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from conav_drake.world.config import SCENARIO_HELP
+
 ENGINES = ("fast", "drake")
 
 
@@ -18,7 +20,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--engine", choices=ENGINES, default="fast", help="the fast batched world or the Drake diagram")
     parser.add_argument("--policy", required=True,
                         help="straight, orca, patient_follow, guide, a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
-    parser.add_argument("--scenario", required=True, help="circle_crossing, hospital_corridor, ward_crossing or a scenario .yaml file")
+    parser.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int, default=None, help="number of moving humans (overrides the scenario)")
     parser.add_argument("--patient", choices=("paper", "coupled"), default=None, help="patient model (overrides the scenario)")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"), default=None,

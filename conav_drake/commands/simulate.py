@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from conav_drake.world.config import SCENARIO_HELP
+
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -20,7 +22,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML (built-in defaults otherwise)")
     parser.add_argument("--policy", help="straight, orca, v1, v2, dsrnn or a .safetensors checkpoint")
-    parser.add_argument("--scenario", help="circle_crossing, hospital_corridor or a scenario YAML")
+    parser.add_argument("--scenario", help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int)
     parser.add_argument("--seed", type=int, help="first episode's seed")
     parser.add_argument("--episodes", type=int, default=1)
@@ -95,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _plain(config) -> dict:
     """The config's own fields as plain data (Drake's nested configs by their YAML form)."""
-    from pydrake.common.yaml import yaml_dump_typed
     import yaml
+    from pydrake.common.yaml import yaml_dump_typed
 
     return yaml.safe_load(yaml_dump_typed(config))

@@ -8,6 +8,7 @@ import platform as host
 from pathlib import Path
 
 from conav_drake.config import ConfigError
+from conav_drake.world.config import SCENARIO_HELP
 
 
 def add_parser(subparsers) -> None:
@@ -21,7 +22,7 @@ def add_parser(subparsers) -> None:
         ),
     )
     parser.add_argument("--model", choices=("v1", "v2", "dsrnn"), required=True)
-    parser.add_argument("--scenario", default="circle_crossing", help="circle_crossing, hospital_corridor, ward_crossing or a YAML file")
+    parser.add_argument("--scenario", default="circle_crossing", help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int, help="humans per episode (the most, with --humans-min)")
     parser.add_argument("--humans-min", type=int, help="draw the count per episode from U{min..humans}")
     parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")

@@ -328,6 +328,7 @@ class ScenarioConfig:
 
 
 SCENARIO_NAMES = ("circle_crossing", "hospital_corridor", "ward_crossing")
+SCENARIO_HELP = ", ".join(SCENARIO_NAMES) + " or a scenario YAML file"  # the CLI's --scenario
 # The shipped scenario files live next to the package, in configs/scenarios/.
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 
