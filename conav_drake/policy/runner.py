@@ -71,7 +71,7 @@ def policy_variant(name_or_path: str) -> str | None:
 
 # What a network was trained to read, so the evaluated scenario must give the same (a checkpoint
 # without a key predates it and used its default).
-_READ_OBSERVATION_FIELDS = ("lidar_beams", "lidar_format", "goal_input")
+_READ_OBSERVATION_FIELDS = ("lidar_beams", "lidar_format", "goal_input", "goal_offset")
 
 
 def scenario_for_variant(scenario, variant: str | None):

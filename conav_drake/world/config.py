@@ -254,6 +254,11 @@ class ObservationConfig:
     # sight; the same plan as the guide teacher's (navigation.robot_navigation_field), so a student
     # knows on which side the teacher passes a piece of furniture. Same as "goal" without a map.
     goal_input: str = "goal"
+    # Append g_r - p_r (world axes, the frame of the spatial edges and the action) to the robot
+    # node, which then has 11 entries. The paper's node gives both absolutely, so heading for a
+    # waypoint 1.5 m off means subtracting two inputs of up to 7.5 m; a V2 student that read them
+    # so hit the furniture that a privileged waypoint follower misses (docs/policy.md, session 5).
+    goal_offset: bool = False
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 1.0, 360.0)

@@ -4,6 +4,7 @@ Keys (float32 unless noted):
 - "robot_node" (9,): [p_rx, p_ry, v_rx, v_ry, g_rx, g_ry, v_max, theta, rho_robot], the paper's
   x^t; positions and goal absolute (world frame), as DS-RNN's robot_node (px, py, r, gx, gy, v_pref, theta).
   With `goal_input: waypoint` g_r is the static map's shortest path's waypoint instead of the goal.
+  With `goal_offset` (11,): [..., g_rx - p_rx, g_ry - p_ry] appended (world axes).
 - "robot_temporal_edge" (4,): [p_rx, p_ry, v_rx, v_ry], absolute; DS-RNN's temporal edge is the
   velocity, the paper adds the position.
 - "spatial_edges" (N, 2): each human's believed position minus the robot's. A human in view is
@@ -24,6 +25,9 @@ from gymnasium import spaces
 
 from conav_drake.platform import FRONT_LIDAR_XY_YAW, LIDAR_FOV_RAD
 from conav_drake.world.config import ObservationConfig, ScenarioConfig
+
+
+ROBOT_NODE_SIZE = 9  # the paper's x^t; ObservationConfig.goal_offset appends 2
 
 
 def lidar_beam_angles(config: ObservationConfig) -> np.ndarray:
@@ -49,7 +53,7 @@ def observation_spaces(config: ScenarioConfig) -> tuple[spaces.Dict, spaces.Box]
     n = config.humans
     unbounded = dict(low=-np.inf, high=np.inf, dtype=np.float32)
     items = {
-        "robot_node": spaces.Box(shape=(9,), **unbounded),
+        "robot_node": spaces.Box(shape=(ROBOT_NODE_SIZE + 2 * config.observation.goal_offset,), **unbounded),
         "robot_temporal_edge": spaces.Box(shape=(4,), **unbounded),
         "spatial_edges": spaces.Box(shape=(n, 2), **unbounded),
         "visible_mask": spaces.Box(low=0, high=1, shape=(n,), dtype=np.bool_),

@@ -369,17 +369,17 @@ class CoNavWorld:
         if self.planner is not None:
             self.planner.update(self.robot_goal, self.polygons)
             goal = self.planner.waypoint(position, rows)
-        robot_node = np.concatenate(
-            [
-                position,
-                velocity,
-                goal,
-                np.full((m, 1), config.robot.max_speed_mps),
-                self.robot_heading[rows, None],
-                np.full((m, 1), config.robot.radius_m),
-            ],
-            axis=1,
-        )
+        node = [
+            position,
+            velocity,
+            goal,
+            np.full((m, 1), config.robot.max_speed_mps),
+            self.robot_heading[rows, None],
+            np.full((m, 1), config.robot.radius_m),
+        ]
+        if obs_config.goal_offset:
+            node.append(goal - position)
+        robot_node = np.concatenate(node, axis=1)
         noise = self.rng.normal(0.0, obs_config.patient_velocity_noise_mps, (m, 2))
         obs = {
             "robot_node": robot_node.astype(np.float32),
