@@ -26,7 +26,6 @@ from gymnasium import spaces
 from conav_drake.platform import FRONT_LIDAR_XY_YAW, LIDAR_FOV_RAD
 from conav_drake.world.config import ObservationConfig, ScenarioConfig
 
-
 ROBOT_NODE_SIZE = 9  # the paper's x^t; ObservationConfig.goal_offset appends 2
 
 

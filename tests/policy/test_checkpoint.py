@@ -64,10 +64,12 @@ def test_a_policy_runs_with_the_observation_it_was_trained_on(tmp_path):
     from conav_drake.world.config import scenario_config
 
     ward = scenario_config("ward_crossing")
-    trained = dataclasses.replace(ward, observation=dataclasses.replace(ward.observation, lidar_format="ranges", goal_input="waypoint"))
+    trained = dataclasses.replace(ward, observation=dataclasses.replace(ward.observation, lidar_format="ranges", goal_input="waypoint",
+                                                                                   goal_offset=True))
     path = tmp_path / "v2.safetensors"
     save_policy(path, CoNavNetwork(NetworkConfig(variant="v2")), observation=to_dict(trained))
     evaluated = scenario_for_policy(dataclasses.replace(ward, humans=10), str(path))
     assert evaluated.humans == 10
-    assert (evaluated.observation.lidar, evaluated.observation.lidar_format, evaluated.observation.goal_input) == (True, "ranges", "waypoint")
+    observed = evaluated.observation
+    assert (observed.lidar, observed.lidar_format, observed.goal_input, observed.goal_offset) == (True, "ranges", "waypoint", True)
     assert scenario_for_policy(ward, "orca") is ward

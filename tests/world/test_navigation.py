@@ -15,6 +15,7 @@ from conav_drake.world.geometry import (
     inside_polygons,
 )
 from conav_drake.world.navigation import NavigationField, passable
+from conav_drake.world.observation import observation_spaces
 from conav_drake.world.world import CoNavWorld
 
 
@@ -144,6 +145,16 @@ def test_the_waypoint_goal_input_replaces_g_r_with_the_plans_waypoint():
     circle = scenario_config("circle_crossing", humans=2)
     np.testing.assert_array_equal(CoNavWorld(circle, 2, seed=0).reset(seed=0)["robot_node"],
                                   CoNavWorld(with_goal_input(circle, "waypoint"), 2, seed=0).reset(seed=0)["robot_node"])
+
+
+def test_the_goal_offset_appends_the_robot_nodes_goal_minus_its_position():
+    scenario = with_goal_input(scenario_config("ward_crossing", humans=2), "waypoint")
+    plain = CoNavWorld(scenario, 4, seed=1).reset(seed=1)
+    offset_scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, goal_offset=True))
+    node = CoNavWorld(offset_scenario, 4, seed=1).reset(seed=1)["robot_node"]
+    assert node.shape == (4, 11) == (4, *observation_spaces(offset_scenario)[0]["robot_node"].shape)
+    np.testing.assert_array_equal(node[:, :9], plain["robot_node"])  # the paper's nine entries unchanged
+    np.testing.assert_allclose(node[:, 9:], node[:, 4:6] - node[:, 0:2], atol=1e-5)
 
 
 def test_a_bad_goal_input_names_the_field_and_the_choices():
