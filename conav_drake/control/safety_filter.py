@@ -217,8 +217,12 @@ class SafetyFilterConfig:
 
     @classmethod
     def for_scenario(cls, scenario) -> "SafetyFilterConfig":
-        """The defaults with a scenario's control tick and speed limit (duck-typed ScenarioConfig)."""
-        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps)
+        """The defaults with a scenario's control tick and speed limit (duck-typed ScenarioConfig), and
+        its obstacle margin beyond the distance the reward counts as a static collision (Eq. 6's
+        d_o < 0.3 m ends an episode, so a filter that let the base within 0.05 m of furniture would
+        allow it)."""
+        margin = scenario.reward.static_distance_m + cls.obstacle_margin_m
+        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps, obstacle_margin_m=margin)
 
     def __post_init__(self) -> None:
         check_positive("dt_s", self.dt_s)

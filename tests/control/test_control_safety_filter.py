@@ -68,6 +68,19 @@ def test_wall_segment_stops_the_approach_at_the_barrier_rate():
     np.testing.assert_allclose(result.u[0], config.collision_decay * gap / config.dt_s, atol=1e-6)
 
 
+def test_the_scenarios_filter_keeps_the_base_outside_the_rewards_static_collision_distance():
+    from conav_drake.world.config import scenario_config
+
+    ward = scenario_config("ward_crossing")
+    config = SafetyFilterConfig.for_scenario(ward)
+    assert (config.dt_s, config.max_speed_mps) == (ward.dt_s, ward.robot.max_speed_mps)
+    assert config.obstacle_margin_m == pytest.approx(ward.reward.static_distance_m + SafetyFilterConfig.obstacle_margin_m)
+    wall = [[[1.0, -5.0], [1.0, 5.0]]]
+    u = SafetyFilter(dataclasses.replace(config, speed_limits=[])).filter(scene(obstacle_segments=wall), [1.0, 0.0]).u
+    edge_gap_next = 1.0 - ROBOT_RADIUS - u[0] * config.dt_s
+    assert edge_gap_next > ward.reward.static_distance_m  # Eq. 6 would end the episode below it
+
+
 def test_contact_constraint_holds_back_a_robot_that_would_leave_the_patient():
     config = SafetyFilterConfig(speed_limits=[])
     state = scene(patient_position=[-0.64 - 0.10, 0.0], patient_velocity=[0.2, 0.0])
