@@ -13,13 +13,20 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 MODEL=${1:?model: v1, v2 or dsrnn}
 STEPS=${2:-2000000}
+observation=()
+if [ "$MODEL" = v2 ]; then
+  # V2 learns the ward's furniture (Table 2's scene) from the map's waypoint and its offset
+  # (docs/policy.md, session 5); its imitation stage was 600k steps.
+  : "${SCENARIO:=ward_crossing}" "${HUMANS:=10}" "${HUMANS_MIN:=2}" "${IMITATION_STEPS:=600000}"
+  observation=(--goal-input waypoint --goal-offset yes)
+fi
 IMITATION_STEPS=${IMITATION_STEPS:-1500000}
 export OMP_NUM_THREADS=1
 SCENARIO=${SCENARIO:-circle_crossing}
 HUMANS=${HUMANS:-17}
 HUMANS_MIN=${HUMANS_MIN:-5}
 train=(.venv/bin/conav train --model "$MODEL" --scenario "$SCENARIO" --humans "$HUMANS" --humans-min "$HUMANS_MIN"
-       --crowd-reacts yes --num-envs 32 --epochs 4 --no-progress)
+       --crowd-reacts yes --num-envs 32 --epochs 4 --no-progress "${observation[@]}")
 imitate=runs/${MODEL}_imitate
 ppo=runs/${MODEL}_ppo
 resume() { [ -f "$1/trainer_state.pt" ] && echo --resume || true; }
