@@ -31,6 +31,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, VectorLogSink
 
 from conav_drake.config import ConfigError, check_range
+from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 from conav_drake.robot import (
     ActuationConfig,
     add_patient,
@@ -62,6 +63,10 @@ class CoNavDiagramConfig:
     policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
     filter: bool = True  # the OSQP safety filter between the policy and the base
     stop: bool = True  # the Fig. 8 safety stop
+    # Where the stop acts: at 0.20 m, before the EpisodeMonitor ends the episode at 0.25 m (as the
+    # fast world's stop arm; SafetyStopConfig's own defaults are the paper's 0.25 m, which could
+    # never act first).
+    safety_stop: SafetyStopConfig = dataclasses.field(default_factory=stop_before_contact_loss)
     perception: str = "ekf"  # "ekf": lidar -> legs -> EKF; "ground_truth": the true patient
     detector: str = "unet"  # the leg detector of the "ekf" perception: "unet" or "classical"
     # The gait EKF in the loop: a patient who starts and stops with the robot accelerates far more
@@ -102,6 +107,11 @@ class CoNavDiagramConfig:
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
+        # Drake's YAML loader fills nested dataclasses field by field, past their own checks.
+        try:
+            dataclasses.replace(self.safety_stop)
+        except ConfigError as error:
+            raise ConfigError(f"safety_stop.{error}") from None
         if self.plant.time_step <= 0:
             raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
 
@@ -165,7 +175,6 @@ def _robot_selectors(builder, plant, robot):
 def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = None, log: bool = True) -> CoNavDiagram:
     """Builds the episode's Diagram; `log` adds VectorLogSinks of the main signals (run_episode needs them)."""
     from conav_drake.control.safety_filter import SafetyFilterConfig
-    from conav_drake.control.safety_stop import SafetyStopConfig
     from conav_drake.perception.lidar import LidarModel
     from conav_drake.policy.runner import load_any_policy
     from conav_drake.systems.conav_policy import CoNavPolicy
@@ -279,7 +288,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
             builder.Connect(source, safety.get_input_port(port))
         command = safety.get_output_port(0)
     if config.stop:
-        stop = add("safety_stop", SafetyStop(SafetyStopConfig(), dt, offset_s=5 * STAGE_OFFSET_S))
+        stop = add("safety_stop", SafetyStop(config.safety_stop, dt, offset_s=5 * STAGE_OFFSET_S))
         for port, source in enumerate((command, robot_state, robot_yaw, patient_estimate)):
             builder.Connect(source, stop.get_input_port(port))
         command = stop.get_output_port(0)

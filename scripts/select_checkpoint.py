@@ -20,7 +20,8 @@ import torch
 from tqdm import tqdm
 
 from conav_drake.control.safety_filter import SafetyFilterConfig
-from conav_drake.control.world_adapter import FilterLayer, SafetyStack, StopLayer, fast_world_stop
+from conav_drake.control.safety_stop import stop_before_contact_loss
+from conav_drake.control.world_adapter import FilterLayer, SafetyStack, StopLayer
 from conav_drake.evaluate import run_episodes, summarize
 from conav_drake.policy.runner import load_any_policy, scenario_for_policy
 from conav_drake.world.config import scenario_config
@@ -35,7 +36,7 @@ def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, s
     if safety_filter or stop:
         # As deployed (and as `conav train --filter --stop` trains): the ablation's filter and stop.
         policy = SafetyStack(policy, FilterLayer(world, SafetyFilterConfig.for_scenario(scenario)) if safety_filter else None,
-                             StopLayer(world, fast_world_stop()) if stop else None)
+                             StopLayer(world, stop_before_contact_loss()) if stop else None)
     return summarize(run_episodes(world, policy, episodes))["metrics"]
 
 

@@ -1,5 +1,6 @@
 """The full co-navigation Diagram: typed config, an episode end to end, the CLI around it."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -7,7 +8,14 @@ import pytest
 
 from conav_drake.cli import main
 from conav_drake.config import ConfigError
-from conav_drake.diagram import CoNavDiagramConfig, graphviz_string, load_diagram_config, make_conav_diagram, run_episode
+from conav_drake.diagram import (
+    CoNavDiagramConfig,
+    graphviz_string,
+    load_diagram_config,
+    make_conav_diagram,
+    run_episode,
+)
+from conav_drake.platform import CONTACT_DISTANCE_M
 
 FAST = dict(policy="straight", perception="ground_truth", humans=3, seed=1)
 
@@ -25,6 +33,20 @@ def test_config_typo_is_an_error_naming_the_field(tmp_path):
     assert config.plant.time_step == 0.005 and config.humans == 4
     with pytest.raises(ConfigError, match="plant.time_step"):
         load_diagram_config(path, plant=type(config.plant)(time_step=0.0))
+
+
+def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_path):
+    default = CoNavDiagramConfig()
+    assert default.safety_stop.stop_distance_m < CONTACT_DISTANCE_M  # else it could never act first
+    path = tmp_path / "diagram.yaml"
+    path.write_text("safety_stop:\n  stop_distance_m: 0.22\n  resume_ticks: 3\n")
+    config = load_diagram_config(path)
+    assert (config.safety_stop.stop_distance_m, config.safety_stop.resume_ticks) == (0.22, 3)
+    built = make_conav_diagram(dataclasses.replace(config, **FAST), log=False)
+    assert built.systems["safety_stop"]._logic.config == config.safety_stop
+    path.write_text("safety_stop:\n  resume_distance_m: 0.5\n")
+    with pytest.raises(ConfigError, match=r"safety_stop.resume_distance_m: must be <= stop_distance_m"):
+        load_diagram_config(path)
 
 
 def test_the_diagram_has_every_box_of_the_data_flow():

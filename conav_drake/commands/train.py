@@ -112,9 +112,10 @@ def run(args: argparse.Namespace) -> int:
     env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
     if args.filter or args.stop:
         from conav_drake.control.safety_filter import SafetyFilterConfig
-        from conav_drake.control.world_adapter import SafetyLayerEnv, fast_world_stop
+        from conav_drake.control.safety_stop import stop_before_contact_loss
+        from conav_drake.control.world_adapter import SafetyLayerEnv
 
-        env = SafetyLayerEnv(env, SafetyFilterConfig.for_scenario(scenario) if args.filter else None, fast_world_stop() if args.stop else None)
+        env = SafetyLayerEnv(env, SafetyFilterConfig.for_scenario(scenario) if args.filter else None, stop_before_contact_loss() if args.stop else None)
     network = make_network_for(env, args.model)
     meta = {
         "command": "conav train " + " ".join(

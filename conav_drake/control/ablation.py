@@ -32,8 +32,7 @@ import numpy as np
 from conav_drake.config import ConfigError, check_range, to_dict
 from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
-from conav_drake.control.safety_stop import SafetyStopConfig
-from conav_drake.control.world_adapter import fast_world_stop
+from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 
 SCRIPTED = ("straight", "orca")
 LEARNED = ("v1", "v2", "dsrnn")
@@ -63,7 +62,7 @@ class AblationConfig:
     filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
         default_factory=lambda: {"osqp": SafetyFilterConfig()}
     )
-    stop: SafetyStopConfig = dataclasses.field(default_factory=fast_world_stop)
+    stop: SafetyStopConfig = dataclasses.field(default_factory=stop_before_contact_loss)
     mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
     checkpoints: dict[str, str] = dataclasses.field(
         default_factory=lambda: {name: f"models/policies/{name}.safetensors" for name in LEARNED}

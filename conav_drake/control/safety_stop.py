@@ -12,8 +12,6 @@ the patient exceeds a certain threshold, such as 0.25 m"); the resume rule and i
 ours, and configurable.
 """
 
-from __future__ import annotations
-
 import dataclasses
 
 import numpy as np
@@ -37,6 +35,13 @@ class SafetyStopConfig:
                 f"resume_distance_m: must be <= stop_distance_m ({self.stop_distance_m}), got {self.resume_distance_m}"
             )
         check_range("resume_ticks", self.resume_ticks, 1)
+
+
+def stop_before_contact_loss() -> SafetyStopConfig:
+    """The stop where an episode ends as a contact loss the moment d_pr exceeds 0.25 m (the fast
+    world, and the diagram's EpisodeMonitor): at 0.20 m, the paper's 0.25 m rule with a 5 cm margin,
+    since a stop at exactly 0.25 m could never act first; resume at 0.15 m after one tick."""
+    return SafetyStopConfig(stop_distance_m=0.20, resume_distance_m=0.15, resume_ticks=1)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,13 +29,6 @@ from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 HumanSource = Literal["truth", "belief"]
 
 
-def fast_world_stop() -> SafetyStopConfig:
-    """The stop as the fast world needs it: at 0.20 m, the paper's 0.25 m rule with a 5 cm margin,
-    since the fast world ends an episode as a contact loss the moment d_pr exceeds 0.25 m (a stop
-    at exactly 0.25 m could never act first); resume at 0.15 m after one tick."""
-    return SafetyStopConfig(stop_distance_m=0.20, resume_distance_m=0.15, resume_ticks=1)
-
-
 def _crowd(world, human_source: HumanSource, sensing_range_m: float):
     """(positions, velocities, mask) of the humans the safety layer knows about (module docstring)."""
     if human_source == "truth":

@@ -7,7 +7,8 @@ import pytest
 
 from conav_drake.cli import main
 from conav_drake.control.safety_filter import SafetyFilterConfig
-from conav_drake.control.world_adapter import SafetyLayerEnv, fast_world_stop
+from conav_drake.control.safety_stop import stop_before_contact_loss
+from conav_drake.control.world_adapter import SafetyLayerEnv
 from conav_drake.world.config import scenario_config
 from conav_drake.world.envs import CoNavVectorEnv
 
@@ -28,7 +29,7 @@ def test_the_world_executes_the_filtered_command():
 
 
 def test_the_stop_holds_the_base_and_clears_on_episode_end():
-    env = make_env(stop_config=fast_world_stop())
+    env = make_env(stop_config=stop_before_contact_loss())
     env.reset(seed=3)
     # The patient 0.22 m from the handle: past the 0.20 m stop, not yet the 0.25 m contact loss.
     env.world.patient_position[:] = env.world.handle_position() + [0.0, 0.22]
@@ -43,7 +44,7 @@ def test_needs_a_layer_and_a_reset():
     with pytest.raises(ValueError, match="filter_config, a stop_config or both"):
         make_env()
     with pytest.raises(RuntimeError, match="reset"):
-        make_env(stop_config=fast_world_stop()).step(np.zeros((8, 2)))
+        make_env(stop_config=stop_before_contact_loss()).step(np.zeros((8, 2)))
 
 
 def test_train_cli_with_filter_and_stop_records_them(tmp_path):

@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from conav_drake.control.safety_filter import SafetyFilterConfig
-from conav_drake.control.world_adapter import SafetyLayerEnv, fast_world_stop
+from conav_drake.control.safety_stop import stop_before_contact_loss
+from conav_drake.control.world_adapter import SafetyLayerEnv
 from conav_drake.policy.ppo import PPOConfig, PPOTrainer, make_network_for
 from conav_drake.world.config import scenario_config
 from conav_drake.world.envs import CoNavVectorEnv
@@ -20,7 +21,7 @@ def make_trainer(out_dir, total_steps, variant="v1", humans=3, seed=0, safety_la
     config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, **ppo)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
     if safety_layer:
-        env = SafetyLayerEnv(env, SafetyFilterConfig(), fast_world_stop())
+        env = SafetyLayerEnv(env, SafetyFilterConfig(), stop_before_contact_loss())
     network = make_network_for(env, variant, TINY)
     return PPOTrainer(env, network, config, total_steps=total_steps, out_dir=out_dir)
 
