@@ -19,7 +19,7 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("evaluate", help="evaluate a policy over many episodes (paper Tables 1-2)")
     parser.add_argument("--engine", choices=ENGINES, default="fast", help="the fast batched world or the Drake diagram")
     parser.add_argument("--policy", required=True,
-                        help="straight, orca, patient_follow, guide, a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
+                        help="a scripted policy (straight, orca, patient_follow, path_follow, guide, local_guide), a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
     parser.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int, default=None, help="number of moving humans (overrides the scenario)")
     parser.add_argument("--patient", choices=("paper", "coupled"), default=None, help="patient model (overrides the scenario)")

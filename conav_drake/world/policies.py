@@ -202,10 +202,19 @@ class Filtered:
         self.policy.reset(done)
 
 
+class PathFollowPolicy(PatientFollowPolicy):
+    """Privileged: PatientFollowPolicy along the static map's shortest path (the guide's plan and
+    the `waypoint` observation's) without ORCA: what following that waypoint alone is worth."""
+
+    def __init__(self, world):
+        super().__init__(world, use_map=True, map_margin_m=ROBOT_PLAN_MARGIN_M)
+
+
 SCRIPTED_POLICIES = {
     "straight": StraightPolicy,
     "orca": OrcaPolicy,
     "patient_follow": PatientFollowPolicy,
+    "path_follow": PathFollowPolicy,
     "guide": GuidePolicy,
     "local_guide": LocalGuidePolicy,
 }

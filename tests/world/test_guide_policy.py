@@ -40,6 +40,14 @@ def test_guide_crosses_the_furnished_ward_among_people_who_step_aside():
     assert guide["success"] >= 0.8
 
 
+def test_following_the_plans_waypoint_alone_clears_the_furniture_that_heading_for_the_goal_hits():
+    # What the `waypoint` observation is worth (docs/policy.md, session 5).
+    empty_ward = scenario_config("ward_crossing", humans=0)
+    path, straight = rates("path_follow", empty_ward, 32), rates("patient_follow", empty_ward, 32)
+    assert path["collision_static"] <= 0.1 < straight["collision_static"]
+    assert path["success"] >= 0.8
+
+
 def test_local_guide_keeps_off_the_furniture_without_the_global_plan():
     scenario = scenario_config("ward_crossing", humans=5, crowd_reacts=True)
     world = CoNavWorld(scenario, 4, seed=0)
