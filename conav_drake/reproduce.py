@@ -1,8 +1,9 @@
 """The paper's Tables 1 and 2, measured on the fast world beside the printed numbers.
 
 Table 1 (FOV 70 deg, circle crossing): the DS-RNN baseline and V1 at 5 / 10 / 17 humans.
-Table 2 (FOV 70 deg, hospital corridor with static obstacles): V2 at 5 and 10 humans; the paper's
-baseline there is SOADRL (2-7 humans), which we quote but do not re-implement.
+Table 2 (FOV 70 deg, static obstacles): V2 and the map-blind V1 at 5 and 10 humans in the ward
+(SOADRL's protocol), and V2 in the corridor; the paper's baseline there is SOADRL (2-7 humans),
+which we quote but do not re-implement.
 
 Each measured cell is `episodes` episodes (500 by default, the paper used 50) with the coupled
 patient model and again with the paper's literal Eq. 7 model, and with humans that avoid the
