@@ -589,6 +589,12 @@ class SafetyFilter:
         )
         if status_val == _SOLVED and math.isfinite(u[0]) and math.isfinite(u[1]):
             violation = slot.violation(u)
+            if violation > c.feasibility_tolerance:
+                # A barely feasible problem: polishing can report success on an active set that
+                # misses a row by more than the tolerance; ADMM to refine_eps settles it.
+                u, status_val, status, solve_time, iterations = self._refine(
+                    slot.hard, solve_time, iterations, u, status_val, status)
+                violation = slot.violation(u) if status_val == _SOLVED else math.inf
             if violation <= c.feasibility_tolerance:
                 return self._result(u, u_policy, "optimal", violation, cap, status, iterations, solve_time)
         # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
@@ -634,17 +640,24 @@ class SafetyFilter:
         status_val = info.status_val
         solve_time = info.update_time + info.solve_time + info.polish_time
         iterations = info.iter
-        eps = self.config.refine_eps
-        if eps is not None and status_val == _SOLVED and info.status_polish != 1:
-            problem.update_settings(eps_abs=eps, eps_rel=eps)
-            with _quiet_c_stdout:
-                solver.solve()
-            problem.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
-            info = solver.info
-            status_val = info.status_val
-            solve_time += info.solve_time + info.polish_time
-            iterations += info.iter
+        if status_val == _SOLVED and info.status_polish != 1:
+            return self._refine(problem, solve_time, iterations, solver.solution.x, status_val, info.status)
         return solver.solution.x, status_val, info.status, solve_time, iterations  # x: a fresh copy
+
+    def _refine(self, problem, solve_time, iterations, x, status_val, status):
+        """The same problem (its data already in place) again to refine_eps: the second pass of
+        `_solve`; returns its answer in `_solve`'s form, or the given one when refine_eps is None."""
+        eps = self.config.refine_eps
+        if eps is None:
+            return x, status_val, status, solve_time, iterations
+        solver = problem._solver
+        problem.update_settings(eps_abs=eps, eps_rel=eps)
+        with _quiet_c_stdout:
+            solver.solve()
+        problem.update_settings(eps_abs=self.config.osqp.eps_abs, eps_rel=self.config.osqp.eps_rel)
+        info = solver.info
+        return (solver.solution.x, info.status_val, info.status, solve_time + info.solve_time + info.polish_time,
+                iterations + info.iter)
 
     def _result(self, u, u_policy, outcome, violation, cap, status, iterations, solve_time) -> FilterResult:
         offset = u - u_policy

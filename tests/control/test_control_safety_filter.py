@@ -81,6 +81,27 @@ def test_the_scenarios_filter_keeps_the_base_outside_the_rewards_static_collisio
     assert edge_gap_next > ward.reward.static_distance_m  # Eq. 6 would end the episode below it
 
 
+def test_a_solved_hard_answer_that_misses_a_row_is_refined_rather_than_relaxed(monkeypatch):
+    # Polishing a barely feasible problem can report success on a point that misses a row by more
+    # than feasibility_tolerance (seen once in 10,000 bench ticks): a second pass settles it.
+    wall = scene(obstacle_segments=[[[1.0, -5.0], [1.0, 5.0]]])
+    f = SafetyFilter(SafetyFilterConfig())
+    expected = f.filter(wall, [1.0, 0.0])
+    real_solve = f._solve
+
+    def polished_off_the_row(problem, q, l, Ax):
+        x, *rest = real_solve(problem, q, l, Ax)
+        if problem is f._slots[0].hard:
+            x = x + np.array([1e-3, 0.0])  # 1 mm/s into the wall's row
+        return (x, *rest)
+
+    monkeypatch.setattr(f, "_solve", polished_off_the_row)
+    result = f.filter(wall, [1.0, 0.0])
+    assert expected.outcome == result.outcome == "optimal"
+    assert result.max_violation <= f.config.feasibility_tolerance
+    np.testing.assert_allclose(result.u, expected.u, atol=1e-5)
+
+
 def test_contact_constraint_holds_back_a_robot_that_would_leave_the_patient():
     config = SafetyFilterConfig(speed_limits=[])
     state = scene(patient_position=[-0.64 - 0.10, 0.0], patient_velocity=[0.2, 0.0])
