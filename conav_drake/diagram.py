@@ -36,6 +36,7 @@ from conav_drake.robot import (
     ActuationConfig,
     add_patient,
     add_robot,
+    base_velocity_time_constant,
     exclude_robot_self_collisions,
     set_default_start_state,
 )
@@ -280,7 +281,9 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         used = edges.mask[0] if world.layout.has_obstacles else np.zeros(0, dtype=bool)
         segments = np.stack([edges.start[0][used], edges.end[0][used]], axis=1) if used.any() else np.zeros((0, 2, 2))
         safety = add("safety_filter", SafetyFilter(
-            SafetyFilterConfig.for_scenario(scenario),
+            # The contact rows predict the handle with the plant's base lag (docs/diagram.md, session 5).
+            dataclasses.replace(SafetyFilterConfig.for_scenario(scenario),
+                                base_lag_s=base_velocity_time_constant(plant, robot, actuation)),
             scenario.robot.radius_m, crowd.human_radii, crowd.human_present, segments,
             offset_s=4 * STAGE_OFFSET_S,
         ))

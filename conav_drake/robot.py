@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import (
     Frame,
     Joint,
@@ -49,7 +49,7 @@ PATIENT_HIP_JOINTS = ("patient_left_hip", "patient_right_hip")
 class ActuationConfig:
     """Gains of the implicit PD actuators (SI units: N s/m, N m s/rad, N m/rad)."""
 
-    # Base velocity tracking: d / mass gives the time constant, ~0.05 s for the 160 kg robot.
+    # Base velocity tracking: mass / d gives the time constant, ~0.05 s for the 160 kg robot.
     base_translation_damping: float = 3000.0
     base_yaw_damping: float = 500.0
     # The patient walks by following a commanded velocity as stiffly as the robot does.
@@ -116,6 +116,13 @@ def _set_gains(plant: MultibodyPlant, joints, p: float, d: float) -> None:
     if wanted:
         raise ValueError(f"no actuator found for joints {sorted(int(i) for i in wanted)}")
 
+
+
+def base_velocity_time_constant(plant: MultibodyPlant, robot: RobotModel, actuation: ActuationConfig) -> float:
+    """The base's velocity-tracking time constant (s): the robot's mass over the translation
+    damping of its velocity actuators (the plant must be finalized)."""
+    mass = plant.CalcTotalMass(plant.CreateDefaultContext(), [robot.base_instance, robot.arm_instance])
+    return mass / actuation.base_translation_damping
 
 def add_robot(plant: MultibodyPlant, config: ActuationConfig | None = None) -> RobotModel:
     """Adds the Ridgeback and the Panda (welded to the arm mount) to an unfinalized plant."""

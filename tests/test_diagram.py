@@ -16,6 +16,7 @@ from conav_drake.diagram import (
     run_episode,
 )
 from conav_drake.platform import CONTACT_DISTANCE_M
+from conav_drake.robot import ActuationConfig
 
 FAST = dict(policy="straight", perception="ground_truth", humans=3, seed=1)
 
@@ -47,6 +48,15 @@ def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_
     path.write_text("safety_stop:\n  resume_distance_m: 0.5\n")
     with pytest.raises(ConfigError, match=r"safety_stop.resume_distance_m: must be <= stop_distance_m"):
         load_diagram_config(path)
+
+
+def test_the_filter_predicts_the_handle_with_the_plants_base_lag():
+    built = make_conav_diagram(CoNavDiagramConfig(**FAST), log=False)
+    robot_mass = built.plant.CalcTotalMass(built.plant.CreateDefaultContext(),
+                                           [built.robot.base_instance, built.robot.arm_instance])
+    lag = built.systems["safety_filter"]._config.base_lag_s
+    assert lag == pytest.approx(robot_mass / ActuationConfig().base_translation_damping)
+    assert 0.02 < lag < 0.1  # a ~160 kg base on 3000 N s/m
 
 
 def test_the_diagram_has_every_box_of_the_data_flow():

@@ -203,6 +203,10 @@ class SafetyFilterConfig:
     # docs/world.md); None: no such rows.
     contact_led_decay: float | None = 0.5
     patient_led_gain_per_s: float = 2.0
+    # Time constant of the base's velocity tracking (s): the contact rows then predict the handle
+    # as a first-order lag from the base's velocity now to u. 0: the base takes u at once (the
+    # fast world, Eq. 8); the Drake diagram sets its plant's mass / damping (docs/diagram.md).
+    base_lag_s: float = 0.0
     max_humans: int = 8  # the nearest ones by edge distance get a row each
     max_obstacles: int = 8  # nearest obstacle points / segment closest points
     # Linear (exact-penalty) slack weights, per m/s of violation: collisions outrank contact.
@@ -232,6 +236,7 @@ class SafetyFilterConfig:
             if getattr(self, name) is not None:
                 check_range(name, getattr(self, name), 1e-6, 1.0)
         check_range("patient_led_gain_per_s", self.patient_led_gain_per_s, 0.0, 10.0)
+        check_range("base_lag_s", self.base_lag_s, 0.0, self.dt_s / 2)
         check_range("human_margin_m", self.human_margin_m, 0.0)
         check_range("obstacle_margin_m", self.obstacle_margin_m, 0.0)
         check_positive("contact_distance_m", self.contact_distance_m)
@@ -470,15 +475,15 @@ class SafetyFilter:
         b += [-_INF] * unused
         return min(gaps, default=math.inf)
 
-    def _contact_rows(self, ax, ay, b, decay, dx, dy, distance, vx, vy, ux, uy, patient_known) -> None:
+    def _contact_rows(self, ax, ay, b, decay, dx, dy, distance, vx, vy, ux, uy, patient_known, dt) -> None:
         """Appends the K_c rows of the contact polygon for a patient velocity (vx, vy) and CBF decay.
 
         The polygon is inscribed in the CBF disc (in u) around v_p - d/dt, with a vertex pointing
         from the disc's centre towards u_policy, where the projection onto the disc lands when the
-        contact rows alone are active.
+        contact rows alone are active. `distance` is |d| now; d and dt may be the lag-corrected
+        offset and tick (_rows).
         """
         c = self.config
-        dt = c.dt_s
         rho = decay * (c.contact_distance_m - c.contact_margin_m) + (1.0 - decay) * distance
         contact_x, contact_y = _turned(self._contact_base, uy - (vy - dy / dt), ux - (vx - dx / dt))
         ax += contact_x
@@ -516,13 +521,24 @@ class SafetyFilter:
         px, py = patient
         dx, dy = x + (cos_h * hx - sin_h * hy) - px, y + (sin_h * hx + cos_h * hy) - py
         distance = math.sqrt(dx * dx + dy * dy)
-        self._contact_rows(ax, ay, b, c.contact_decay, dx, dy, distance, *patient_velocity, ux, uy, patient_known)
+        # A base that reaches u with time constant tau moves the handle u (dt - lag) + v_r lag over
+        # the tick, lag = tau (1 - exp(-dt/tau)): the rows for offset d + (v_r - v_p) lag and tick
+        # dt - lag (the same rows when tau = 0).
+        tau = c.base_lag_s
+        lag = tau * -math.expm1(-c.dt_s / tau) if tau > 0.0 else 0.0
+        tick = c.dt_s - lag
+        rvx, rvy = robot_velocity
+
+        def rows_for(decay, vx, vy):
+            ex, ey = dx + (rvx - vx) * lag, dy + (rvy - vy) * lag
+            self._contact_rows(ax, ay, b, decay, ex, ey, distance, vx, vy, ux, uy, patient_known, tick)
+
+        rows_for(c.contact_decay, *patient_velocity)
         if c.contact_pause_decay is not None:
-            self._contact_rows(ax, ay, b, c.contact_pause_decay, dx, dy, distance, 0.0, 0.0, ux, uy, patient_known)
+            rows_for(c.contact_pause_decay, 0.0, 0.0)
         if c.contact_led_decay is not None:
             gain = c.patient_led_gain_per_s
-            led_x, led_y = robot_velocity[0] + gain * dx, robot_velocity[1] + gain * dy
-            self._contact_rows(ax, ay, b, c.contact_led_decay, dx, dy, distance, led_x, led_y, ux, uy, patient_known)
+            rows_for(c.contact_led_decay, rvx + gain * dx, rvy + gain * dy)
 
         # Speed rows, a vertex along u_policy: a command that is only too fast is scaled back to
         # exactly v_cap. The gap the speed table uses has no safety margin in it.

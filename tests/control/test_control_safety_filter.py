@@ -155,6 +155,27 @@ def test_led_rows_keep_a_sharp_turn_from_leaving_the_patient_behind():
     assert unled.u[1] < result.u[1]
 
 
+def test_the_base_lag_keeps_a_braking_base_from_overrunning_a_patient_who_stops():
+    # The handle 0.15 m ahead of a patient who walks with the base at 0.9 m/s and then stops: a
+    # base that reaches u with a lag (the Drake plant's, docs/diagram.md) still coasts v_r * lag,
+    # which rows that assume an instant u leave out.
+    tau, dt = 0.053, 0.25
+    lag = tau * (1.0 - math.exp(-dt / tau))
+    hands = scene().handle_position() - [0.15, 0.0]
+    state = scene(patient_position=hands, patient_velocity=[0.9, 0.0], robot_velocity=[0.9, 0.0])
+    radius = SafetyFilterConfig().contact_distance_m - SafetyFilterConfig().contact_margin_m
+
+    def stopped_patient_gap(config):
+        u = SafetyFilter(config).filter(state, [0.9, 0.0]).u
+        moved = u * (dt - lag) + state.robot_velocity * lag  # the lagging base over the tick
+        return np.linalg.norm(state.handle_position() + moved - hands)
+
+    assert stopped_patient_gap(SafetyFilterConfig(speed_limits=[])) > radius + 0.02
+    assert stopped_patient_gap(SafetyFilterConfig(speed_limits=[], base_lag_s=tau)) <= radius + 1e-4
+    with pytest.raises(ConfigError, match=r"base_lag_s: must be in \[0.0, 0.125\]"):
+        SafetyFilterConfig(base_lag_s=0.2)
+
+
 def test_infeasible_scene_returns_the_flagged_relaxation_or_the_brake_and_never_raises():
     # A human overlapping the robot and walking into it faster than the 0.4 m/s cap allows to flee.
     state = scene(human_positions=[[0.8, 0.0]], human_velocities=[[-1.2, 0.0]], human_radii=[0.3])
