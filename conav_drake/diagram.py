@@ -68,6 +68,10 @@ class CoNavDiagramConfig:
     # fast world's stop arm; SafetyStopConfig's own defaults are the paper's 0.25 m, which could
     # never act first).
     safety_stop: SafetyStopConfig = dataclasses.field(default_factory=stop_before_contact_loss)
+    # How far inside the 0.25 m the filter keeps the estimated handle-patient distance
+    # (SafetyFilterConfig.contact_margin_m). The EKF's in-loop position error is 0.06-0.07 m RMSE;
+    # 0.06 traded contact loss for timeouts (6 -> 2 % and 13 -> 20 %, docs/diagram.md).
+    filter_contact_margin_m: float = 0.02
     perception: str = "ekf"  # "ekf": lidar -> legs -> EKF; "ground_truth": the true patient
     detector: str = "unet"  # the leg detector of the "ekf" perception: "unet" or "classical"
     # The gait EKF in the loop: a patient who starts and stops with the robot accelerates far more
@@ -101,6 +105,7 @@ class CoNavDiagramConfig:
                 raise ConfigError(f"{name}: must be one of {list(allowed)}, got {value!r}")
         if self.patient_model not in (None, "coupled", "paper"):
             raise ConfigError(f"patient_model: must be 'coupled', 'paper' or null, got {self.patient_model!r}")
+        check_range("filter_contact_margin_m", self.filter_contact_margin_m, 0.0, 0.2)
         for name in ("detector_crop_x_m", "detector_crop_y_m"):
             check_range(name, getattr(self, name), 0.32, 3.2)
         if not isinstance(self.detector_fold_batch_norm, bool):
@@ -282,7 +287,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         segments = np.stack([edges.start[0][used], edges.end[0][used]], axis=1) if used.any() else np.zeros((0, 2, 2))
         safety = add("safety_filter", SafetyFilter(
             # The contact rows predict the handle with the plant's base lag (docs/diagram.md, session 5).
-            dataclasses.replace(SafetyFilterConfig.for_scenario(scenario),
+            dataclasses.replace(SafetyFilterConfig.for_scenario(scenario), contact_margin_m=config.filter_contact_margin_m,
                                 base_lag_s=base_velocity_time_constant(plant, robot, actuation)),
             scenario.robot.radius_m, crowd.human_radii, crowd.human_present, segments,
             offset_s=4 * STAGE_OFFSET_S,

@@ -50,11 +50,16 @@ def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_
         load_diagram_config(path)
 
 
-def test_the_filter_predicts_the_handle_with_the_plants_base_lag():
+def test_the_filter_gets_the_plants_base_lag_and_the_configured_contact_margin():
     built = make_conav_diagram(CoNavDiagramConfig(**FAST), log=False)
     robot_mass = built.plant.CalcTotalMass(built.plant.CreateDefaultContext(),
                                            [built.robot.base_instance, built.robot.arm_instance])
     lag = built.systems["safety_filter"]._config.base_lag_s
+    assert built.systems["safety_filter"]._config.contact_margin_m == CoNavDiagramConfig().filter_contact_margin_m
+    wider = make_conav_diagram(CoNavDiagramConfig(**FAST, filter_contact_margin_m=0.06), log=False)
+    assert wider.systems["safety_filter"]._config.contact_margin_m == 0.06
+    with pytest.raises(ConfigError, match=r"filter_contact_margin_m: must be in \[0.0, 0.2\]"):
+        CoNavDiagramConfig(filter_contact_margin_m=0.3)
     assert lag == pytest.approx(robot_mass / ActuationConfig().base_translation_damping)
     assert 0.02 < lag < 0.1  # a ~160 kg base on 3000 N s/m
 
