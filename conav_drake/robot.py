@@ -117,12 +117,12 @@ def _set_gains(plant: MultibodyPlant, joints, p: float, d: float) -> None:
         raise ValueError(f"no actuator found for joints {sorted(int(i) for i in wanted)}")
 
 
-
 def base_velocity_time_constant(plant: MultibodyPlant, robot: RobotModel, actuation: ActuationConfig) -> float:
     """The base's velocity-tracking time constant (s): the robot's mass over the translation
     damping of its velocity actuators (the plant must be finalized)."""
     mass = plant.CalcTotalMass(plant.CreateDefaultContext(), [robot.base_instance, robot.arm_instance])
     return mass / actuation.base_translation_damping
+
 
 def add_robot(plant: MultibodyPlant, config: ActuationConfig | None = None) -> RobotModel:
     """Adds the Ridgeback and the Panda (welded to the arm mount) to an unfinalized plant."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from conav_drake.commands import optional_yes
 from conav_drake.world.config import SCENARIO_HELP
 
 ENGINES = ("fast", "drake")
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     check_range("batch", args.batch, 1, 4096)
     if args.humans is not None and args.humans < 0:
         raise ConfigError(f"humans: must be >= 0, got {args.humans}")
-    crowd_reacts = None if args.crowd_reacts is None else args.crowd_reacts == "yes"
+    crowd_reacts = optional_yes(args.crowd_reacts)
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config
 

@@ -7,6 +7,7 @@ import dataclasses
 import platform as host
 from pathlib import Path
 
+from conav_drake.commands import optional_yes
 from conav_drake.config import ConfigError
 from conav_drake.world.config import SCENARIO_HELP
 
@@ -74,15 +75,14 @@ def training_scenario(args):
     from conav_drake.policy.runner import scenario_for_variant
     from conav_drake.world.config import scenario_config
 
-    crowd_reacts = None if args.crowd_reacts is None else args.crowd_reacts == "yes"
+    crowd_reacts = optional_yes(args.crowd_reacts)
     scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient_model, crowd_reacts=crowd_reacts)
     if args.humans_min is not None:
         if args.humans is None:
             raise ConfigError("--humans-min needs --humans (the largest count)")
         scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
-    goal_offset = None if args.goal_offset is None else args.goal_offset == "yes"
     overrides = {"patient_velocity_noise_mps": args.patient_velocity_noise, "goal_input": args.goal_input,
-                 "goal_offset": goal_offset}
+                 "goal_offset": optional_yes(args.goal_offset)}
     overrides = {key: value for key, value in overrides.items() if value is not None}
     scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **overrides))
     return scenario_for_variant(scenario, args.model)

@@ -398,6 +398,11 @@ class SafetyFilter:
         self._num_collision = c.max_humans + c.max_obstacles
         self._contact_shrink = math.cos(math.pi / c.contact_polygon_sides)
         self._speed_shrink = math.cos(math.pi / c.speed_polygon_sides)
+        # A base that reaches u with time constant tau moves the handle u (dt - lag) + v_r lag over
+        # a tick, lag = tau (1 - exp(-dt/tau)); tau = 0 gives lag 0 and the instant base's rows.
+        tau = c.base_lag_s
+        self._handle_lag = tau * -math.expm1(-c.dt_s / tau) if tau > 0.0 else 0.0
+        self._lag_tick = c.dt_s - self._handle_lag
         cases = 1 + (c.contact_pause_decay is not None) + (c.contact_led_decay is not None)
         self._num_contact = c.contact_polygon_sides * cases
         self._num_rows = self._num_collision + self._num_contact + c.speed_polygon_sides
@@ -521,12 +526,8 @@ class SafetyFilter:
         px, py = patient
         dx, dy = x + (cos_h * hx - sin_h * hy) - px, y + (sin_h * hx + cos_h * hy) - py
         distance = math.sqrt(dx * dx + dy * dy)
-        # A base that reaches u with time constant tau moves the handle u (dt - lag) + v_r lag over
-        # the tick, lag = tau (1 - exp(-dt/tau)): the rows for offset d + (v_r - v_p) lag and tick
-        # dt - lag (the same rows when tau = 0).
-        tau = c.base_lag_s
-        lag = tau * -math.expm1(-c.dt_s / tau) if tau > 0.0 else 0.0
-        tick = c.dt_s - lag
+        # A lagging base (base_lag_s): the rows for offset d + (v_r - v_p) lag and tick dt - lag.
+        lag, tick = self._handle_lag, self._lag_tick
         rvx, rvy = robot_velocity
 
         def rows_for(decay, vx, vy):
