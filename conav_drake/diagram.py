@@ -80,6 +80,9 @@ class CoNavDiagramConfig:
     # with these values, docs/diagram.md).
     ekf_acceleration_std_mps2: float = 0.5
     ekf_midpoint_std_m: float = 0.03
+    # The estimate at the reading tick's time (carried from the last scan with the gait velocity),
+    # not held at the scan: held, it lags the walking patient by 0.03 m on average (docs/diagram.md).
+    ekf_predict_to_output_time: bool = True
     # The U-Net runs on the grid's cells with x in [0, detector_crop_x_m) and |y| < detector_crop_y_m / 2
     # of the rear lidar only: where the tracker can acquire the patient (x up to 1.6 m, |y| up to
     # 0.8 m) plus a margin. 48 x 48 of the 80 x 80 cells, 2.5x cheaper with the batch norms folded;
@@ -108,8 +111,9 @@ class CoNavDiagramConfig:
         check_range("filter_contact_margin_m", self.filter_contact_margin_m, 0.0, 0.2)
         for name in ("detector_crop_x_m", "detector_crop_y_m"):
             check_range(name, getattr(self, name), 0.32, 3.2)
-        if not isinstance(self.detector_fold_batch_norm, bool):
-            raise ConfigError(f"detector_fold_batch_norm: must be true or false, got {self.detector_fold_batch_norm!r}")
+        for name in ("detector_fold_batch_norm", "ekf_predict_to_output_time"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
@@ -257,7 +261,8 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
             acceleration_std_mps2=config.ekf_acceleration_std_mps2, midpoint_std_m=config.ekf_midpoint_std_m
         )
         tracker = PatientTrackerConfig(ekf=ekf_config)
-        ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S, config=tracker))
+        ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S, config=tracker,
+                                      predict_to_output_time=config.ekf_predict_to_output_time))
         builder.Connect(detector.get_output_port(0), ekf.get_input_port(0))
         builder.Connect(plant.get_state_output_port(robot.base_instance), ekf.get_input_port(1))
         patient_estimate = ekf.get_output_port(0)

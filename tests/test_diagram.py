@@ -130,6 +130,8 @@ def test_the_detector_crop_and_folding_are_checked_config_fields():
         CoNavDiagramConfig(detector_crop_x_m=0.1)
     with pytest.raises(ConfigError, match="detector_fold_batch_norm: must be true or false"):
         CoNavDiagramConfig(detector_fold_batch_norm="yes")
+    with pytest.raises(ConfigError, match="ekf_predict_to_output_time: must be true or false"):
+        CoNavDiagramConfig(ekf_predict_to_output_time=1)
     with pytest.raises(ConfigError, match="detector_crop_x_m / detector_crop_y_m: crop x_extent_m: must be a multiple of 8 cells"):
         make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3, detector_crop_x_m=1.0), log=False)
     built = make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3), log=False)

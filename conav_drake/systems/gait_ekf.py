@@ -8,13 +8,17 @@ the stop:
 
 - position: the patient's hands, estimated as the tracked leg midpoint (the pelvis) plus the
   patient's reach (platform.PATIENT_REACH_M) towards the handle, along the robot's heading;
-- velocity: the EKF's gait velocity, rotated from {R} into the world.
+- velocity: the EKF's gait velocity, rotated from {R} into the world;
+- at the output's time, not the scan's: the position is carried forward from the last scan with the
+  estimated velocity (`predict_to_output_time`, default on). Held at the scan instead, the estimate
+  read by the 4 Hz control tick is on average 0.07 s old, and lags the walking patient by 0.03 m
+  (docs/diagram.md, session 6).
 
 Ports
 - input  `detections` (3 M,): from the LegDetector
 - input  `base_state` (6,): the base's [x, y, yaw, vx, vy, w]
-- output `patient_estimate` (4,): hands x, y and gait velocity vx, vy (world); NaN position and
-  zero velocity while there is no patient track ("no patient", never an invented one)
+- output `patient_estimate` (4,): hands x, y and gait velocity vx, vy (world) at the output's time;
+  NaN position and zero velocity while there is no patient track ("no patient", never an invented one)
 - output `status` (2,): [track status (0 none, 1 tracking, 2 coasting), trace of the velocity covariance]
 """
 
@@ -59,11 +63,13 @@ def _load_track(vector: np.ndarray, tracker: PatientTracker) -> PatientTracker:
 
 
 class GaitEkf(LeafSystem):
-    def __init__(self, period_s: float, offset_s: float = 0.0, config: PatientTrackerConfig | None = None, max_legs: int = 16):
+    def __init__(self, period_s: float, offset_s: float = 0.0, config: PatientTrackerConfig | None = None, max_legs: int = 16,
+                 predict_to_output_time: bool = True):
         super().__init__()
         if period_s <= 0:
             raise ValueError(f"period_s: must be > 0, got {period_s}")
         self._period = period_s
+        self._predict = bool(predict_to_output_time)
         self.DeclareVectorInputPort("detections", 3 * max_legs)
         self.DeclareVectorInputPort("base_state", 6)
         # The tracker is a calculator; its memory (the EKF's state, covariance, time since the last
@@ -71,12 +77,17 @@ class GaitEkf(LeafSystem):
         self._tracker = PatientTracker(config or PatientTrackerConfig())
         self._track = self.DeclareDiscreteState(_track_vector(self._tracker))
         self._estimate = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0, 0.0]))
+        self._scan_time = self.DeclareDiscreteState(1)
         self._status = self.DeclareDiscreteState(np.array([0.0, np.inf]))
         # The base pose at the last scan, for the odometry increment (NaN: no scan yet).
         self._last_pose = self.DeclareDiscreteState(np.full(3, np.nan))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, offset_s, self._tick)
         self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: update now
-        self.DeclareStateOutputPort("patient_estimate", self._estimate)
+        if self._predict:
+            self.DeclareVectorOutputPort("patient_estimate", 4, self._calc_estimate,
+                                         prerequisites_of_calc={self.time_ticket(), self.all_state_ticket()})
+        else:
+            self.DeclareStateOutputPort("patient_estimate", self._estimate)
         self.DeclareStateOutputPort("status", self._status)
 
     @timed
@@ -105,4 +116,11 @@ class GaitEkf(LeafSystem):
         else:
             hands, velocity, spread = np.full(2, np.nan), np.zeros(2), math.inf
         state.get_mutable_discrete_state(self._estimate).set_value([*hands, *velocity])
+        state.get_mutable_discrete_state(self._scan_time).set_value([context.get_time()])
         state.get_mutable_discrete_state(self._status).set_value([STATUS_CODES[estimate.status], spread])
+
+    def _calc_estimate(self, context, output) -> None:
+        estimate = context.get_discrete_state(self._estimate).get_value()
+        elapsed = context.get_time() - context.get_discrete_state(self._scan_time).get_value()[0]
+        # Constant gait velocity since the scan (NaN positions stay NaN: no patient).
+        output.SetFromVector([*(estimate[:2] + elapsed * estimate[2:]), *estimate[2:]])

@@ -57,13 +57,18 @@ def test_empty_scan_reports_no_legs():
         LegDetector(LidarModel(), period_s=0.1, detector="radar")
 
 
-def test_ekf_acquires_the_patient_and_coasts_without_detections(rear_scan):
+@pytest.fixture(scope="module")
+def rear_detections(rear_scan):
     ranges, hands = rear_scan
     detector = LegDetector(LidarModel(), period_s=0.1)
     dc = detector.CreateDefaultContext()
     detector.get_input_port(0).FixValue(dc, ranges)
     detector.ExecuteForcedEvents(dc)
-    detections = detector.get_output_port(0).Eval(dc).copy()
+    return detector.get_output_port(0).Eval(dc).copy(), hands
+
+
+def test_ekf_acquires_the_patient_and_coasts_without_detections(rear_detections):
+    detections, hands = rear_detections
     ekf = GaitEkf(period_s=0.1)
     context = ekf.CreateDefaultContext()
     ekf.get_input_port(1).FixValue(context, np.zeros(6))  # the robot stands at the origin
@@ -88,3 +93,24 @@ def test_ekf_acquires_the_patient_and_coasts_without_detections(rear_scan):
     assert ekf.get_output_port(1).Eval(context)[0] == 2  # coasting
     assert np.all(np.diff(spreads) > 0)
     assert np.all(np.isfinite(ekf.get_output_port(0).Eval(context)))
+
+
+@pytest.mark.parametrize("predict", [True, False])
+def test_ekf_estimate_is_carried_to_the_output_time(rear_detections, predict):
+    detections, _ = rear_detections
+    ekf = GaitEkf(period_s=0.1, predict_to_output_time=predict)
+    context = ekf.CreateDefaultContext()
+    ekf.get_input_port(1).FixValue(context, np.zeros(6))  # the robot stands at the origin
+    walking = detections.reshape(-1, 3).copy()
+    for k in range(30):  # the legs walk away from the rear lidar (its +x is the world's -x) at 0.3 m/s
+        walking[:, 0] += 0.3 * 0.1 * (k > 0)
+        ekf.get_input_port(0).FixValue(context, walking.ravel())
+        context.SetTime(0.1 * k)
+        ekf.ExecuteForcedEvents(context)
+    at_scan = ekf.get_output_port(0).Eval(context).copy()
+    assert at_scan[2] == pytest.approx(-0.3, abs=0.05) and abs(at_scan[3]) < 0.05
+    context.SetTime(0.1 * 29 + 0.08)  # the control tick reads it 0.08 s after the scan
+    later = ekf.get_output_port(0).Eval(context)
+    expected = at_scan[:2] + (0.08 * at_scan[2:] if predict else 0.0)
+    np.testing.assert_allclose(later[:2], expected, atol=1e-12)
+    np.testing.assert_array_equal(later[2:], at_scan[2:])
