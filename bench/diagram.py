@@ -7,8 +7,11 @@ stop) and reports the real-time factor over all of them (simulated seconds / wal
 `AdvanceTo`), the per-stage tick times (p50/p99 in ms, pooled over the episodes), a bound on the
 sensing-to-command chain (the sum of the stages' p99s: lidar -> detector -> EKF -> policy ->
 filter) and each episode's outcome, nav time and minimum human distance at full precision, so two
-versions of the code can be compared for identical results as well as speed. Timings depend on
-the machine's load: compare runs made back to back.
+versions of the code can be compared for identical results as well as speed. It also times the
+plant alone (robot and patient, constant commands, no other system) for the same simulated time:
+`plant_only_real_time_factor` is the ceiling the diagram's own systems bring down. `--config`
+times a CoNavDiagramConfig YAML (e.g. a coarser `plant.time_step`). Timings depend on the
+machine's load: compare runs made back to back.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--detector", default="unet", choices=("unet", "classical"))
+    parser.add_argument("--config", default=None, help="a CoNavDiagramConfig YAML (default: the built-in config)")
     args = parser.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -39,7 +43,8 @@ def main() -> None:
     from conav_drake.diagram import load_diagram_config, run_episode
 
     torch.set_num_threads(1)
-    config = load_diagram_config(policy=args.policy, scenario=args.scenario, humans=args.humans, detector=args.detector)
+    config = load_diagram_config(args.config, policy=args.policy, scenario=args.scenario, humans=args.humans,
+                                 detector=args.detector)
     sim = wall = 0.0
     stages: dict[str, list[float]] = {}
     chain: list[float] = []
@@ -66,6 +71,7 @@ def main() -> None:
         "policy": args.policy, "scenario": args.scenario, "humans": args.humans, "detector": args.detector,
         "simulated_s": round(sim, 3), "wall_s": round(wall, 3),
         "real_time_factor": round(sim / wall, 2) if wall > 0 else None,
+        "plant_only_real_time_factor": round(_plant_only_real_time_factor(config, sim), 2),
         "latency_ms": latency,
         # Per control tick: the scan it uses (rear lidar, detector, EKF) plus its policy and filter.
         "chain_ms": {"p50_ms": round(float(np.percentile(chain, 50)) * 1e3, 3),
@@ -73,6 +79,31 @@ def main() -> None:
         "chain_p99_sum_ms": round(sum(latency[n]["p99_ms"] for n in CHAIN if n in latency), 3),
         "episodes": episodes,
     }, indent=2))
+
+
+def _plant_only_real_time_factor(config, simulated_s: float) -> float:
+    """Real-time factor of the diagram's plant alone: the robot driving at 0.5 m/s and the patient
+    walking with it (constant desired states, its legs apart), over `simulated_s`."""
+    import time
+
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from conav_drake.robot import add_co_navigation_plant, set_default_start_state
+
+    builder = DiagramBuilder()
+    plant, _, robot, patient = add_co_navigation_plant(builder, config.plant)
+    for instance, desired in ((robot.base_instance, [0, 0, 0, 0.5, 0, 0]), (patient.instance, [0, 0, 0, 0.2, -0.2, 0.5, 0, 0, 0, 0])):
+        source = builder.AddSystem(ConstantVectorSource(np.array(desired, dtype=float)))
+        builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(instance))
+    simulator = Simulator(builder.Build())
+    set_default_start_state(plant, plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), robot, patient)
+    simulator.Initialize()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(simulated_s)
+    return simulated_s / (time.perf_counter() - wall)
 
 
 def _chain_seconds(systems: dict, dt: float, scan_period: float) -> list[float]:
