@@ -80,9 +80,12 @@ class CoNavDiagramConfig:
     # with these values, docs/diagram.md).
     ekf_acceleration_std_mps2: float = 0.5
     ekf_midpoint_std_m: float = 0.03
-    # The estimate at the reading tick's time (carried from the last scan with the gait velocity),
-    # not held at the scan: held, it lags the walking patient by 0.03 m on average (docs/diagram.md).
-    ekf_predict_to_output_time: bool = True
+    # True: the estimate at the reading tick's time, carried from the last scan with the gait
+    # velocity (GaitEkf.predict_to_output_time). Held at the scan (false), it lags the walking
+    # patient by 0.03 m on average, but that lag errs on the safe side of the filter's contact rows
+    # and the stop (the patient looks farther back), while the carried estimate overshoots a patient
+    # who has just paused; 200 episodes showed no difference in contact loss (docs/diagram.md).
+    ekf_predict_to_output_time: bool = False
     # The U-Net runs on the grid's cells with x in [0, detector_crop_x_m) and |y| < detector_crop_y_m / 2
     # of the rear lidar only: where the tracker can acquire the patient (x up to 1.6 m, |y| up to
     # 0.8 m) plus a margin. 48 x 48 of the 80 x 80 cells, 2.5x cheaper with the batch norms folded;
@@ -389,14 +392,20 @@ def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> d
     estimate, true = logs["patient_estimate"].data().T, logs["true_patient"].data().T
     count = min(len(estimate), len(true))
     tracked = np.all(np.isfinite(estimate[:count, :2]), axis=1)
-    position_error = np.linalg.norm(estimate[:count, :2] - true[:count, :2], axis=1)[tracked]
+    offset = (estimate[:count, :2] - true[:count, :2])[tracked]
+    position_error = np.linalg.norm(offset, axis=1)
     velocity_error = np.linalg.norm(estimate[:count, 2:] - true[:count, 2:], axis=1)[tracked]
+    # The estimate's error along the walking patient's direction (< 0: it lags behind the patient).
+    walking_velocity = true[:count, 2:][tracked]
+    walking = np.linalg.norm(walking_velocity, axis=1) > 0.1
+    along = np.sum(offset[walking] * walking_velocity[walking], axis=1) / np.linalg.norm(walking_velocity[walking], axis=1)
     sim_time = context.get_time()
     metrics.update(
         filter_interventions=interventions,
         patient_tracked_share=float(tracked.mean()) if count else 0.0,
         patient_position_rmse_m=float(np.sqrt(np.mean(position_error**2))) if tracked.any() else math.nan,
         gait_velocity_rmse_mps=float(np.sqrt(np.mean(velocity_error**2))) if tracked.any() else math.nan,
+        patient_along_track_error_m=float(np.mean(along)) if len(along) else math.nan,
         simulated_time_s=sim_time,
         wall_time_s=wall,
         real_time_factor=sim_time / wall if wall > 0 else math.inf,

@@ -145,11 +145,21 @@ def drake_episode_record(result: dict) -> dict:
     }
 
 
+ESTIMATE_ERROR_KEYS = ("patient_position_rmse_m", "gait_velocity_rmse_mps", "patient_along_track_error_m")
+
+
+def _nanmean(values: list[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
 def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[dict[str, np.ndarray], dict]:
     """Runs Drake episodes with seeds config.seed .. config.seed + K - 1.
 
     Returns per-episode arrays (as `run_episodes`) and diagram-only figures: the filter's
-    intervention rate per tick, the real-time factor and the per-stage tick latency p99 (ms).
+    intervention rate per tick, the real-time factor, the per-stage tick latency p99 (ms) and the
+    in-loop patient estimate's errors (episode means of run_episode's RMSEs and along-track error;
+    NaN where nothing was tracked or the perception is the ground truth's).
     """
     import dataclasses
 
@@ -162,6 +172,7 @@ def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[d
     interventions = ticks = 0
     sim_time = wall_time = 0.0
     latencies: dict[str, list[float]] = {}
+    estimate_errors = {key: [] for key in ESTIMATE_ERROR_KEYS}
     for k in tqdm(range(episodes), desc="drake episodes", disable=not progress, leave=False):
         result = run_episode(dataclasses.replace(config, seed=config.seed + k))
         for key, value in drake_episode_record(result).items():
@@ -173,9 +184,12 @@ def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[d
         wall_time += metrics["wall_time_s"]
         for stage, value in metrics["tick_latency_ms"].items():
             latencies.setdefault(stage, []).append(value)
+        for key, values in estimate_errors.items():
+            values.append(metrics[key])
     extra = {
         "intervention_rate": interventions / ticks if ticks else math.nan,
         "real_time_factor": sim_time / wall_time if wall_time > 0 else math.nan,
         "tick_latency_p99_ms": {stage: float(np.max(values)) for stage, values in latencies.items()},
+        **{key: _nanmean(values) for key, values in estimate_errors.items()},
     }
     return records, extra

@@ -118,6 +118,18 @@ def test_evaluate_drake_engine_json(tmp_path):
     assert summary["episodes"] == 2 and summary["engine"] == "drake"
     assert set(summary["metrics"]) >= {"success", "collision_dynamic", "collision_static", "contact_loss", "timeout", "nav_time_s"}
     assert 0.0 <= summary["intervention_rate"] <= 1.0
+    # The ground-truth "estimate" is the patient itself.
+    assert summary["patient_position_rmse_m"] == summary["patient_along_track_error_m"] == 0.0
+
+
+def test_the_in_loop_estimate_error_is_measured_and_the_held_estimate_lags():
+    # V1 walks its patient; the EKF's estimate, held at the scan, is read up to 0.1 s later.
+    held, carried = (run_episode(CoNavDiagramConfig(policy="v1", humans=2, seed=1000, ekf_predict_to_output_time=p))["metrics"]
+                     for p in (False, True))
+    for metrics in (held, carried):
+        assert 0.0 < metrics["patient_position_rmse_m"] < 0.1 and metrics["patient_tracked_share"] > 0.8
+    assert held["patient_along_track_error_m"] < -0.01  # behind the walking patient
+    assert abs(carried["patient_along_track_error_m"]) < abs(held["patient_along_track_error_m"]) / 2
 
 
 def test_unknown_policy_is_a_clear_error(capsys):

@@ -9,10 +9,11 @@ the stop:
 - position: the patient's hands, estimated as the tracked leg midpoint (the pelvis) plus the
   patient's reach (platform.PATIENT_REACH_M) towards the handle, along the robot's heading;
 - velocity: the EKF's gait velocity, rotated from {R} into the world;
-- at the output's time, not the scan's: the position is carried forward from the last scan with the
-  estimated velocity (`predict_to_output_time`, default on). Held at the scan instead, the estimate
-  read by the 4 Hz control tick is on average 0.07 s old, and lags the walking patient by 0.03 m
-  (docs/diagram.md, session 6).
+- with `predict_to_output_time` (default on), at the output's time: the position is carried
+  forward from the last scan with the estimated velocity. Held at the scan instead, the estimate the
+  4 Hz control tick reads is on average 0.07 s old and lags a walking patient by 0.03 m; the
+  diagram keeps it held by default, the side of that lag being the safe one for its contact
+  constraint (CoNavDiagramConfig.ekf_predict_to_output_time, docs/diagram.md).
 
 Ports
 - input  `detections` (3 M,): from the LegDetector
