@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-
 from typing import Optional
 
 import numpy as np

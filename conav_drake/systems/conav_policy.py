@@ -29,9 +29,9 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from conav_drake.systems.timing import timed
 from conav_drake.world.observation import lidar_beam_angles, lidar_features
 from conav_drake.world.world import CoNavWorld
-from conav_drake.systems.timing import timed
 
 
 def nearest_beams(source_angles: np.ndarray, target_angles: np.ndarray) -> np.ndarray:

@@ -24,8 +24,8 @@ from pydrake.systems.framework import LeafSystem
 from conav_drake.control.safety_stop import SafetyStop as StopLogic
 from conav_drake.control.safety_stop import SafetyStopConfig
 from conav_drake.platform import HANDLE_IN_BASE
-from conav_drake.world.world import rotate
 from conav_drake.systems.timing import timed
+from conav_drake.world.world import rotate
 
 
 class SafetyStop(LeafSystem):

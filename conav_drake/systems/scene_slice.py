@@ -17,10 +17,19 @@ Any other shape, or a box that is not upright, is reported with a clear error, n
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
-from pydrake.geometry import Box, Capsule, Cylinder, GeometryId, HalfSpace, QueryObject, Role, SceneGraphInspector, Sphere
+from pydrake.geometry import (
+    Box,
+    Capsule,
+    Cylinder,
+    GeometryId,
+    HalfSpace,
+    QueryObject,
+    Role,
+    SceneGraphInspector,
+    Sphere,
+)
 
 _UPRIGHT_TOLERANCE = 1e-6
 

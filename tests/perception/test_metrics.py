@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from conav_drake.perception.metrics import average_precision, chi_square_bounds, match_count, normalised_error_squared
+from conav_drake.perception.metrics import (
+    average_precision,
+    chi_square_bounds,
+    match_count,
+    normalised_error_squared,
+)
 
 
 def test_hungarian_matching_is_one_to_one_within_the_radius():

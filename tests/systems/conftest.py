@@ -8,7 +8,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 
-
 def add_static_obstacle(plant, name, shape, xyz, yaw=0.0):
     """A world-welded obstacle with collision and (renderable) visual geometry."""
     pose = RigidTransform(RigidTransform(xyz).rotation().MakeZRotation(yaw), xyz)
@@ -19,6 +18,7 @@ def add_static_obstacle(plant, name, shape, xyz, yaw=0.0):
 def build_scene(builder=None, obstacles=True, renderer=False):
     """The co-navigation plant with a wall, a bed and a pole behind the robot; all ports fed."""
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+
     from conav_drake.robot import add_patient, add_robot, exclude_robot_self_collisions
 
     builder = builder or DiagramBuilder()

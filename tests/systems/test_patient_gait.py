@@ -11,9 +11,9 @@ from conav_drake.world.config import PatientConfig
 from conav_drake.world.patients import PatientState, patient_velocity
 
 
-
 def make_gait_diagram(speed=0.0, config=PatientConfig(), connect=True):
     from pydrake.systems.framework import DiagramBuilder
+
     from conav_drake.robot import add_co_navigation_plant
 
     builder = DiagramBuilder()

@@ -125,11 +125,10 @@ def test_matches_a_rendered_depth_camera_within_1cm():
 
 def test_unsupported_shape_is_a_clear_error():
     from pydrake.geometry import Ellipsoid
-
-    from .conftest import add_static_obstacle
-
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.systems.framework import DiagramBuilder
+
+    from .conftest import add_static_obstacle
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.01), builder)
