@@ -116,6 +116,7 @@ def test_evaluate_drake_engine_json(tmp_path):
                  "--humans", "2", "--episodes", "2", "--perception", "ground_truth", "--json", str(out)]) == 0
     summary = json.loads(out.read_text())
     assert summary["episodes"] == 2 and summary["engine"] == "drake"
+    assert len(summary["outcomes"]) == 2  # seeds 0 and 1
     assert set(summary["metrics"]) >= {"success", "collision_dynamic", "collision_static", "contact_loss", "timeout", "nav_time_s"}
     assert 0.0 <= summary["intervention_rate"] <= 1.0
     # The ground-truth "estimate" is the patient itself.

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     from conav_drake.config import ConfigError, check_range
     from conav_drake.evaluate import format_table, run_drake_episodes, run_episodes, summarize, to_json
+    from conav_drake.world.reward import OUTCOME_NAMES
 
     torch.set_num_threads(1)
     check_range("episodes", args.episodes, 1, 10**7)
@@ -62,8 +63,6 @@ def run(args: argparse.Namespace) -> int:
         )
         records, extra = run_drake_episodes(config, args.episodes, progress=True)
         scenario = episode_world(config).config
-        summary = summarize(records)
-        summary.update(extra, filter=config.filter, stop=config.stop, perception=config.perception)
         batch = 1
     else:
         from conav_drake.policy.runner import load_any_policy, scenario_for_policy
@@ -77,8 +76,13 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario_for_policy(scenario, args.policy)
         world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
         policy = load_any_policy(args.policy, world)
-        summary = summarize(run_episodes(world, policy, args.episodes, progress=True))
+        records, extra = run_episodes(world, policy, args.episodes, progress=True), {}
         batch = world.num_envs
+    summary = summarize(records)
+    if args.engine == "drake":
+        summary.update(extra, filter=config.filter, stop=config.stop, perception=config.perception)
+    # Episode by episode, for paired comparisons of two runs (Drake: seeds seed, seed + 1, ...).
+    summary["outcomes"] = [OUTCOME_NAMES[int(code)] for code in records["outcome"]]
     summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=scenario.humans,
                    humans_min=scenario.humans_min, patient=scenario.patient.model, seed=args.seed, batch=batch)
     title = (f"{args.policy} on {args.scenario} ({scenario.humans} humans, {scenario.patient.model} patient, "

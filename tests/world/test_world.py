@@ -231,6 +231,8 @@ def test_evaluate_command_json_and_reproducibility(tmp_path, capsys):
     rates = [summary["metrics"][k] for k in ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")]
     assert sum(rates) == pytest.approx(1.0)
     assert "nav_time_s" in summary["metrics"]
+    outcomes = summary["outcomes"]  # episode by episode, agreeing with the rates
+    assert len(outcomes) == 40 and outcomes.count("success") == round(40 * summary["metrics"]["success"])
     assert "Success rate (%)" in capsys.readouterr().out
 
 
