@@ -35,6 +35,8 @@ def add_parser(subparsers) -> None:
                         help="override the robot node's goal (observation.goal_input): the goal, or the static map's waypoint")
     parser.add_argument("--goal-offset", choices=("yes", "no"),
                         help="override whether the robot node also gives g_r - p_r (observation.goal_offset)")
+    parser.add_argument("--patient-offset", choices=("yes", "no"),
+                        help="override whether the patient edge also reads hands - handle (observation.patient_offset)")
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
@@ -82,7 +84,7 @@ def training_scenario(args):
             raise ConfigError("--humans-min needs --humans (the largest count)")
         scenario = dataclasses.replace(scenario, humans_min=args.humans_min)
     overrides = {"patient_velocity_noise_mps": args.patient_velocity_noise, "goal_input": args.goal_input,
-                 "goal_offset": optional_yes(args.goal_offset)}
+                 "goal_offset": optional_yes(args.goal_offset), "patient_offset": optional_yes(args.patient_offset)}
     overrides = {key: value for key, value in overrides.items() if value is not None}
     scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **overrides))
     return scenario_for_variant(scenario, args.model)

@@ -137,11 +137,9 @@ class CheckpointPolicy:
         import torch
 
         from conav_drake.policy.checkpoint import load_policy
-        from conav_drake.policy.network import OBSERVATION_KEYS
-
         self._torch = torch
         self.network, _metadata = load_policy(path)
-        self.keys = OBSERVATION_KEYS[self.network.config.variant]
+        self.keys = self.network.config.observation_keys
         self.hidden = self.network.initial_hidden(num_envs, humans)
 
     def __call__(self, observation):

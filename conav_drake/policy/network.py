@@ -60,6 +60,9 @@ class NetworkConfig:
     lidar_path: str = "attention_and_node"
     robot_node_size: int = 9
     robot_temporal_edge_size: int = 4
+    # RNN_p also reads the "patient_offset" observation (hands - handle) beside v_p
+    # (ObservationConfig.patient_offset): its input has 4 entries instead of 2.
+    patient_offset: bool = False
     # Exploration std exp(-1.5) = 0.22 m/s: larger noise breaks contact within a step or two
     # (measured: std 0.4 loses contact in 99 % of episodes even when the mean heads to the goal).
     initial_log_std: float = -1.5
@@ -84,6 +87,10 @@ class NetworkConfig:
         if self.variant not in OBSERVATION_KEYS:
             raise ConfigError(f"variant: must be one of {list(OBSERVATION_KEYS)}, got {self.variant!r}")
         check_positive("exp(initial_log_std)", math.exp(self.initial_log_std))
+        if not isinstance(self.patient_offset, bool):
+            raise ConfigError(f"patient_offset: must be true or false, got {self.patient_offset!r}")
+        if self.patient_offset and not self.uses_patient:
+            raise ConfigError(f"patient_offset: variant {self.variant!r} has no patient edge")
 
     @property
     def uses_patient(self) -> bool:
@@ -92,6 +99,11 @@ class NetworkConfig:
     @property
     def uses_lidar(self) -> bool:
         return self.variant == "v2"
+
+    @property
+    def observation_keys(self) -> tuple[str, ...]:
+        """The observation entries the network reads."""
+        return OBSERVATION_KEYS[self.variant] + (("patient_offset",) if self.patient_offset else ())
 
 
 class _EdgeRnn(nn.Module):
@@ -127,7 +139,7 @@ class CoNavNetwork(nn.Module):
         self.spatial_edge = _EdgeRnn(2, c.edge_embedding_size, c.edge_rnn_size)  # RNN_c
         self.robot_edge = _EdgeRnn(c.robot_temporal_edge_size, c.edge_embedding_size, c.edge_rnn_size)  # RNN_r
         if c.uses_patient:
-            self.patient_edge = _EdgeRnn(2, c.edge_embedding_size, c.edge_rnn_size)  # RNN_p
+            self.patient_edge = _EdgeRnn(2 + 2 * c.patient_offset, c.edge_embedding_size, c.edge_rnn_size)  # RNN_p
         if c.uses_lidar:
             self.lidar_edge = _EdgeRnn(c.lidar_beams, c.edge_embedding_size, c.edge_rnn_size)  # RNN_s
         self.query = nn.Linear(c.edge_rnn_size, c.attention_size, bias=False)  # W_Q
@@ -193,7 +205,8 @@ class CoNavNetwork(nn.Module):
         values = [s_c]
         masks = [visible]
         if c.uses_patient:
-            s_p = self.patient_edge(obs["patient_velocity"], hidden["patient"])
+            x_p = torch.cat([obs["patient_velocity"], obs["patient_offset"]], dim=-1) if c.patient_offset else obs["patient_velocity"]
+            s_p = self.patient_edge(x_p, hidden["patient"])
             new_hidden["patient"] = s_p
             values.append(s_p[:, None])
             masks.append(torch.ones(batch, 1, dtype=torch.bool))

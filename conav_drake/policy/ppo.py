@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from conav_drake.config import check_positive, check_range, to_dict
 from conav_drake.policy.checkpoint import save_policy
-from conav_drake.policy.network import OBSERVATION_KEYS, CoNavNetwork, NetworkConfig, reset_hidden
+from conav_drake.policy.network import CoNavNetwork, NetworkConfig, reset_hidden
 from conav_drake.policy.ppo_math import compute_gae, gaussian_entropy, gaussian_log_prob, ppo_loss
 from conav_drake.policy.state import restore_object_state, snapshot_object_state
 
@@ -97,7 +97,7 @@ class PPOTrainer:
         self.total_steps = total_steps
         self.out_dir = Path(out_dir)
         self.meta = meta or {}
-        self.keys = OBSERVATION_KEYS[network.config.variant]
+        self.keys = network.config.observation_keys
         self.steps_per_update = config.num_envs * config.rollout_steps
         self.num_updates = max(1, total_steps // self.steps_per_update)
         self.optimizer = torch.optim.Adam(network.parameters(), lr=config.learning_rate, eps=1e-5)
@@ -370,6 +370,8 @@ def make_network_for(env, variant: str, network_overrides: dict | None = None) -
         "robot_node_size": int(spaces["robot_node"].shape[0]),
         "robot_temporal_edge_size": int(spaces["robot_temporal_edge"].shape[0]),
     }
+    if variant != "dsrnn":  # DS-RNN has no patient edge, and so no use for the offset
+        sizes["patient_offset"] = "patient_offset" in spaces.spaces
     if variant == "v2":
         if "lidar" not in spaces.spaces:
             raise ValueError("variant v2 needs the lidar observation: set observation.lidar: true in the scenario")

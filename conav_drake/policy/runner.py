@@ -16,7 +16,7 @@ import torch
 
 from conav_drake.config import ConfigError
 from conav_drake.policy.checkpoint import load_policy
-from conav_drake.policy.network import OBSERVATION_KEYS, CoNavNetwork, reset_hidden
+from conav_drake.policy.network import CoNavNetwork, reset_hidden
 
 SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
 SHIPPED_MODELS = ("v1", "v2", "dsrnn")
@@ -27,7 +27,7 @@ class LearnedPolicy:
 
     def __init__(self, network: CoNavNetwork, num_envs: int, max_humans: int, deterministic: bool = True, seed: int = 0):
         self.network = network.eval()
-        self.keys = OBSERVATION_KEYS[network.config.variant]
+        self.keys = network.config.observation_keys
         self.deterministic = deterministic
         self.generator = torch.Generator().manual_seed(seed)
         self.hidden = network.initial_hidden(num_envs, max_humans)
@@ -71,7 +71,7 @@ def policy_variant(name_or_path: str) -> str | None:
 
 # What a network was trained to read, so the evaluated scenario must give the same (a checkpoint
 # without a key predates it and used its default).
-_READ_OBSERVATION_FIELDS = ("lidar_beams", "lidar_format", "goal_input", "goal_offset")
+_READ_OBSERVATION_FIELDS = ("lidar_beams", "lidar_format", "goal_input", "goal_offset", "patient_offset")
 
 
 def scenario_for_variant(scenario, variant: str | None):
@@ -137,6 +137,8 @@ def check_compatible(network: CoNavNetwork, observation_space, source: str) -> N
         if "lidar" not in spaces:
             raise ConfigError(f"{source}: a v2 policy needs the lidar observation (scenario observation.lidar: true)")
         sizes["lidar"] = config.lidar_beams
+    if config.patient_offset and "patient_offset" not in spaces:
+        raise ConfigError(f"{source}: the policy reads the patient offset (scenario observation.patient_offset: true)")
     for key, size in sizes.items():
         got = spaces[key].shape[0]
         if got != size:

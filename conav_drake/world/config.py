@@ -259,10 +259,18 @@ class ObservationConfig:
     # waypoint 1.5 m off means subtracting two inputs of up to 7.5 m; a V2 student that read them
     # so hit the furniture that a privileged waypoint follower misses (docs/policy.md, session 5).
     goal_offset: bool = False
+    # Also observe the patient's hands relative to the handle (world axes) beside the gait
+    # velocity: the "patient_offset" key, which V1/V2 feed to the patient edge RNN_p with v_p. The
+    # paper's patient edge is v_p alone, so a student must integrate v_r - v_p to know how far the
+    # patient trails, while the guide it imitates corrects that offset directly (docs/policy.md,
+    # session 6). The rear lidar's EKF estimates it (in the diagram, 0.03-0.06 m RMSE): noise per axis.
+    patient_offset: bool = False
+    patient_offset_noise_m: float = 0.03
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 1.0, 360.0)
         check_range("patient_velocity_noise_mps", self.patient_velocity_noise_mps, 0.0, 5.0)
+        check_range("patient_offset_noise_m", self.patient_offset_noise_m, 0.0, 1.0)
         check_range("lidar_beams", self.lidar_beams, 2, 4000)
         check_range("lidar_max_range_m", self.lidar_max_range_m, 0.1, 100.0)
         if self.lidar_format not in LIDAR_FORMATS:

@@ -12,6 +12,8 @@ Keys (float32 unless noted):
   DS-RNN's dummy point (15, 15) (ObservationConfig.unseen_position_m). Absent humans likewise.
 - "visible_mask" (N,) bool: in the field of view (70 deg about the base heading) and present.
 - "patient_velocity" (2,): the hands' velocity plus N(0, noise^2) per axis (a gait EKF's error).
+- "patient_offset" (2,): only with ObservationConfig.patient_offset; the hands minus the handle
+  (world axes) plus N(0, patient_offset_noise_m^2) per axis (the EKF's position error).
 - "lidar": only with ObservationConfig.lidar; the front lidar's n_beams beams over 270 deg against
   humans and static obstacles, clipped to the max range (conav_drake.perception.raycast), as
   `lidar_format` says: "ranges" (n_beams,) in the base frame, or "points" (2 n_beams,), each beam's
@@ -59,6 +61,8 @@ def observation_spaces(config: ScenarioConfig) -> tuple[spaces.Dict, spaces.Box]
         "patient_velocity": spaces.Box(shape=(2,), **unbounded),
     }
     obs = config.observation
+    if obs.patient_offset:
+        items["patient_offset"] = spaces.Box(shape=(2,), **unbounded)
     if obs.lidar and obs.lidar_format == "ranges":
         items["lidar"] = spaces.Box(low=0.0, high=obs.lidar_max_range_m, shape=(obs.lidar_beams,), dtype=np.float32)
     elif obs.lidar:

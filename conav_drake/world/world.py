@@ -388,6 +388,10 @@ class CoNavWorld:
             "visible_mask": visible,
             "patient_velocity": (self.patient_velocity[rows] + noise).astype(np.float32),
         }
+        if obs_config.patient_offset:  # drawn after the velocity noise: runs without it keep their draws
+            offset = self.patient_position[rows] - self.handle_position()[rows]
+            offset += self.rng.normal(0.0, obs_config.patient_offset_noise_m, (m, 2))
+            obs["patient_offset"] = offset.astype(np.float32)
         if obs_config.lidar:
             obs["lidar"] = lidar_features(self._lidar(rows), self.robot_heading[rows], obs_config).astype(np.float32)
         return obs
