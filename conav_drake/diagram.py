@@ -271,10 +271,6 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         patient_estimate = ekf.get_output_port(0)
     else:
         patient_estimate = gait.get_output_port(1)
-    # The policy reads the gait velocity: the last two entries of the patient estimate.
-    gait_velocity = builder.AddNamedSystem("gait_velocity", MatrixGain(np.eye(4)[[2, 3]]))
-    builder.Connect(patient_estimate, gait_velocity.get_input_port())
-
     policy = add("conav_policy", CoNavPolicy(
         world,
         lambda observer: load_any_policy(config.policy, observer),
@@ -284,7 +280,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
     builder.Connect(robot_state, policy.get_input_port(0))
     builder.Connect(robot_yaw, policy.get_input_port(1))
     builder.Connect(crowd.get_output_port(0), policy.get_input_port(2))
-    builder.Connect(gait_velocity.get_output_port(), policy.get_input_port(3))
+    builder.Connect(patient_estimate, policy.get_input_port(3))
     if scenario.observation.lidar:
         builder.Connect(lidars["front_lidar"].get_output_port(0), policy.get_input_port(4))
     command = policy.get_output_port(0)

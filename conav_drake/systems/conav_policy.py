@@ -1,7 +1,7 @@
 """CoNavPolicy: a co-navigation policy at the control rate, with zero-order hold.
 
 At each tick (dt, 4 Hz as in DS-RNN) it writes what the diagram knows into a one-episode copy of
-the fast world (robot state, the crowd's states, the estimated gait velocity) and asks the fast
+the fast world (robot state, the crowd's states, the patient estimate) and asks the fast
 world's own `observe()` for the observation, so field-of-view masking, the unseen-human belief
 and the node features are the training code's, not a second implementation. For V2 the front
 lidar vector is the diagram's PlanarLidar scan, sampled at the observation's beam angles. The
@@ -14,7 +14,9 @@ Ports
 - input  `robot_state` (4,): x, y, vx, vy
 - input  `robot_yaw` (1,): the base heading (sets the camera's field of view)
 - input  `human_states` (4 N,): the crowd (as a camera-based tracker would report it)
-- input  `patient_velocity` (2,): the gait EKF's estimate, world frame
+- input  `patient_estimate` (4,): the gait EKF's hands x, y and gait velocity, world frame. The
+  gait velocity is the paper's patient input; a policy trained with `observation.patient_offset`
+  also reads hands - handle, taken as 0 (the hands on the handle) while the EKF has no patient
 - input  `front_ranges` (K,): the front lidar scan (only for policies that read the lidar)
 - output `velocity_command` (2,): the policy's velocity
 - output `value` (1,): the critic's value of the last observation (the paper's "action value");
@@ -46,8 +48,9 @@ class CoNavPolicy(LeafSystem):
         if world.num_envs != 1:
             raise ValueError(f"world: one episode at a time, got num_envs={world.num_envs}")
         observer = copy.deepcopy(world)
-        # The diagram measures the gait velocity with the EKF: no synthetic noise on top.
-        observation = dataclasses.replace(observer.config.observation, patient_velocity_noise_mps=0.0)
+        # The diagram measures the patient with the EKF: no synthetic noise on top.
+        observation = dataclasses.replace(observer.config.observation, patient_velocity_noise_mps=0.0,
+                                          patient_offset_noise_m=0.0)
         observer.config = dataclasses.replace(observer.config, observation=observation)
         self._dt = world.config.dt_s
         self._v_max = world.config.robot.max_speed_mps
@@ -62,7 +65,7 @@ class CoNavPolicy(LeafSystem):
         self.DeclareVectorInputPort("robot_state", 4)
         self.DeclareVectorInputPort("robot_yaw", 1)
         self.DeclareVectorInputPort("human_states", 4 * humans)
-        self.DeclareVectorInputPort("patient_velocity", 2)
+        self.DeclareVectorInputPort("patient_estimate", 4)
         if self._uses_lidar:
             self.DeclareVectorInputPort("front_ranges", len(front_lidar_angles))
         # The policy and the observer world are calculators kept on the system; what they remember
@@ -111,7 +114,10 @@ class CoNavPolicy(LeafSystem):
         world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
         world.robot_heading[0] = self.get_input_port(1).Eval(context)[0]
         world.human_position[0], world.human_velocity[0] = humans[:, :2], humans[:, 2:]
-        world.patient_velocity[0] = self.get_input_port(3).Eval(context)
+        patient = self.get_input_port(3).Eval(context)
+        world.patient_velocity[0] = patient[2:]
+        known = bool(np.all(np.isfinite(patient[:2])))
+        world.patient_position[0] = patient[:2] if known else world.handle_position()[0]
         belief = state.get_mutable_discrete_state(self._belief)
         world.last_seen[0] = belief.get_value().reshape(world.last_seen[0].shape)
         started = state.get_mutable_discrete_state(self._started)

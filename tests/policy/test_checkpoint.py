@@ -59,17 +59,22 @@ def test_a_policy_runs_with_the_observation_it_was_trained_on(tmp_path):
     # scenario file says; the rest of the scenario is the caller's.
     import dataclasses
 
-    from conav_drake.config import to_dict
-    from conav_drake.policy.runner import scenario_for_policy
+    from conav_drake.config import ConfigError, to_dict
+    from conav_drake.policy.runner import load_any_policy, scenario_for_policy, scenario_for_variant
     from conav_drake.world.config import scenario_config
+    from conav_drake.world.world import CoNavWorld
 
     ward = scenario_config("ward_crossing")
     trained = dataclasses.replace(ward, observation=dataclasses.replace(ward.observation, lidar_format="ranges", goal_input="waypoint",
-                                                                                   goal_offset=True))
+                                                                                   goal_offset=True, patient_offset=True))
     path = tmp_path / "v2.safetensors"
-    save_policy(path, CoNavNetwork(NetworkConfig(variant="v2")), observation=to_dict(trained))
+    save_policy(path, CoNavNetwork(NetworkConfig(variant="v2", patient_offset=True)), observation=to_dict(trained))
     evaluated = scenario_for_policy(dataclasses.replace(ward, humans=10), str(path))
     assert evaluated.humans == 10
     observed = evaluated.observation
-    assert (observed.lidar, observed.lidar_format, observed.goal_input, observed.goal_offset) == (True, "ranges", "waypoint", True)
+    assert (observed.lidar, observed.lidar_format, observed.goal_input, observed.goal_offset, observed.patient_offset) == (
+        True, "ranges", "waypoint", True, True)
+    # A world without the offset cannot feed that network.
+    with pytest.raises(ConfigError, match="patient offset"):
+        load_any_policy(str(path), CoNavWorld(scenario_for_variant(ward, "v2"), 1, seed=0))
     assert scenario_for_policy(ward, "orca") is ward

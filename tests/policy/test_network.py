@@ -107,6 +107,25 @@ def test_lidar_path_feeds_the_node_only_when_asked():
         NetworkConfig(variant="v2", lidar_path="node")
 
 
+@pytest.mark.parametrize("variant", ["v1", "v2"])
+def test_the_patient_offset_joins_the_patient_edges_input(variant):
+    gen = torch.Generator().manual_seed(6)
+    torch.manual_seed(0)
+    plain = CoNavNetwork(NetworkConfig(variant=variant))
+    network = CoNavNetwork(NetworkConfig(variant=variant, patient_offset=True))
+    # Two more inputs of RNN_p's embedding, nothing else.
+    assert count_parameters(network) - count_parameters(plain) == 2 * network.config.edge_embedding_size
+    assert network.config.observation_keys == plain.config.observation_keys + ("patient_offset",)
+    obs = make_obs(gen)
+    obs["patient_offset"] = torch.zeros(BATCH, 2)
+    hidden = network.initial_hidden(BATCH, HUMANS)
+    still = network(obs, hidden).mean
+    obs["patient_offset"] = torch.full((BATCH, 2), 0.2)
+    assert not torch.allclose(network(obs, hidden).mean, still)  # the offset reaches the action
+    with pytest.raises(ConfigError, match="patient_offset: variant 'dsrnn' has no patient edge"):
+        NetworkConfig(variant="dsrnn", patient_offset=True)
+
+
 def test_reset_hidden_zeroes_only_finished_episodes(network):
     hidden = {k: torch.ones_like(v) for k, v in network.initial_hidden(BATCH, HUMANS).items()}
     done = torch.tensor([True, False, True, False])

@@ -20,11 +20,11 @@ def make_world(humans=4, seed=0):
     return world
 
 
-def fix_inputs(system, context, world, patient_velocity=(0.0, 0.0)):
+def fix_inputs(system, context, world, patient_velocity=(0.0, 0.0), patient_position=(np.nan, np.nan)):
     system.get_input_port(0).FixValue(context, np.array([*world.robot_position[0], *world.robot_velocity[0]]))
     system.get_input_port(1).FixValue(context, [float(world.robot_heading[0])])
     system.get_input_port(2).FixValue(context, np.hstack([world.human_position[0], world.human_velocity[0]]).ravel())
-    system.get_input_port(3).FixValue(context, np.asarray(patient_velocity, dtype=float))
+    system.get_input_port(3).FixValue(context, np.array([*patient_position, *patient_velocity], dtype=float))
 
 
 def test_scripted_policy_matches_the_fast_world():
@@ -66,6 +66,28 @@ def test_learned_policy_keeps_its_recurrent_state_in_the_context():
     second["patient_velocity"] = np.array([[0.3, 0.0]], dtype=np.float32)
     np.testing.assert_allclose(policy(second)[0], a2, rtol=1e-5, atol=1e-6)
     assert np.isfinite(system.get_output_port(1).Eval(first)[0])  # the critic's value
+
+
+def test_a_policy_trained_with_the_patient_offset_reads_it_from_the_estimate():
+    import dataclasses
+
+    scenario = scenario_config("circle_crossing", humans=4)
+    scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, patient_offset=True))
+    world = CoNavWorld(scenario, 1, 0)
+    world.reset(seed=0)
+    network = CoNavNetwork(NetworkConfig(variant="v1", patient_offset=True, **TINY))
+    system = CoNavPolicy(world, lambda observer: LearnedPolicy(network, 1, observer.config.humans))
+    context = system.CreateDefaultContext()
+    hands = world.handle_position()[0] + [-0.12, 0.05]
+    fix_inputs(system, context, world, patient_velocity=(0.3, 0.0), patient_position=hands)
+    system.ExecuteForcedEvents(context)
+    # The estimate's offset exactly (the observer adds no noise), and its gait velocity.
+    np.testing.assert_allclose(system.last_observation["patient_offset"][0], [-0.12, 0.05], atol=1e-6)
+    np.testing.assert_allclose(system.last_observation["patient_velocity"][0], [0.3, 0.0], atol=1e-6)
+    fix_inputs(system, context, world, patient_velocity=(0.0, 0.0))  # the EKF has no patient
+    system.ExecuteForcedEvents(context)
+    np.testing.assert_array_equal(system.last_observation["patient_offset"][0], [0.0, 0.0])
+    assert np.all(np.isfinite(system.get_output_port(0).Eval(context)))
 
 
 def test_command_is_clipped_to_v_max():

@@ -157,6 +157,26 @@ def test_the_goal_offset_appends_the_robot_nodes_goal_minus_its_position():
     np.testing.assert_allclose(node[:, 9:], node[:, 4:6] - node[:, 0:2], atol=1e-5)
 
 
+def test_the_patient_offset_is_the_hands_minus_the_handle_with_the_ekfs_noise():
+    scenario = scenario_config("circle_crossing", humans=2)
+    plain = CoNavWorld(scenario, 4, seed=1).reset(seed=1)
+    assert "patient_offset" not in plain
+    exact = dataclasses.replace(scenario.observation, patient_offset=True, patient_offset_noise_m=0.0)
+    world = CoNavWorld(dataclasses.replace(scenario, observation=exact), 4, seed=1)
+    world.reset(seed=1)
+    obs, _, _, _, _ = world.step(np.tile([0.8, 0.1], (4, 1)))  # the patient trails the handle now
+    assert obs["patient_offset"].shape == (4, 2) == (4, *observation_spaces(world.config)[0]["patient_offset"].shape)
+    np.testing.assert_allclose(obs["patient_offset"], world.patient_position - world.handle_position(), atol=1e-6)
+    assert np.all(np.linalg.norm(obs["patient_offset"], axis=1) > 0.01)
+    noisy = dataclasses.replace(scenario.observation, patient_offset=True)  # 0.03 m per axis
+    first = CoNavWorld(dataclasses.replace(scenario, observation=noisy), 4, seed=1).reset(seed=1)
+    np.testing.assert_array_equal(first["patient_velocity"], plain["patient_velocity"])  # the velocity's draws unchanged
+    error = first["patient_offset"] - (world.reset(seed=1)["patient_offset"])
+    assert 0.005 < np.abs(error).max() < 0.15
+    with pytest.raises(ConfigError, match="patient_offset_noise_m"):
+        dataclasses.replace(scenario.observation, patient_offset_noise_m=-0.1)
+
+
 def test_a_bad_goal_input_names_the_field_and_the_choices():
     with pytest.raises(ConfigError, match=r"goal_input: must be one of \['goal', 'waypoint'\]"):
         with_goal_input(scenario_config("ward_crossing"), "subgoal")
