@@ -95,7 +95,8 @@ def _plant_only_real_time_factor(config, simulated_s: float) -> float:
 
     builder = DiagramBuilder()
     plant, _, robot, patient = add_co_navigation_plant(builder, config.plant)
-    for instance, desired in ((robot.base_instance, [0, 0, 0, 0.5, 0, 0]), (patient.instance, [0, 0, 0, 0.2, -0.2, 0.5, 0, 0, 0, 0])):
+    commands = ((robot.base_instance, [0, 0, 0, 0.5, 0, 0]), (patient.instance, [0, 0, 0, 0.2, -0.2, 0.5, 0, 0, 0, 0]))
+    for instance, desired in commands:
         source = builder.AddSystem(ConstantVectorSource(np.array(desired, dtype=float)))
         builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(instance))
     simulator = Simulator(builder.Build())

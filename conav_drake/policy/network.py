@@ -205,7 +205,9 @@ class CoNavNetwork(nn.Module):
         values = [s_c]
         masks = [visible]
         if c.uses_patient:
-            x_p = torch.cat([obs["patient_velocity"], obs["patient_offset"]], dim=-1) if c.patient_offset else obs["patient_velocity"]
+            x_p = obs["patient_velocity"]
+            if c.patient_offset:
+                x_p = torch.cat([x_p, obs["patient_offset"]], dim=-1)
             s_p = self.patient_edge(x_p, hidden["patient"])
             new_hidden["patient"] = s_p
             values.append(s_p[:, None])
