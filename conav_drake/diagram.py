@@ -393,8 +393,9 @@ def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> d
     velocity_error = np.linalg.norm(estimate[:count, 2:] - true[:count, 2:], axis=1)[tracked]
     # The estimate's error along the walking patient's direction (< 0: it lags behind the patient).
     walking_velocity = true[:count, 2:][tracked]
-    walking = np.linalg.norm(walking_velocity, axis=1) > 0.1
-    along = np.sum(offset[walking] * walking_velocity[walking], axis=1) / np.linalg.norm(walking_velocity[walking], axis=1)
+    speed = np.linalg.norm(walking_velocity, axis=1)
+    walking = speed > 0.1
+    along = np.sum(offset[walking] * walking_velocity[walking], axis=1) / speed[walking]
     sim_time = context.get_time()
     metrics.update(
         filter_interventions=interventions,

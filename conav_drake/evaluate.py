@@ -148,11 +148,6 @@ def drake_episode_record(result: dict) -> dict:
 ESTIMATE_ERROR_KEYS = ("patient_position_rmse_m", "gait_velocity_rmse_mps", "patient_along_track_error_m")
 
 
-def _nanmean(values: list[float]) -> float:
-    finite = [v for v in values if math.isfinite(v)]
-    return float(np.mean(finite)) if finite else math.nan
-
-
 def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[dict[str, np.ndarray], dict]:
     """Runs Drake episodes with seeds config.seed .. config.seed + K - 1.
 
@@ -190,6 +185,6 @@ def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[d
         "intervention_rate": interventions / ticks if ticks else math.nan,
         "real_time_factor": sim_time / wall_time if wall_time > 0 else math.nan,
         "tick_latency_p99_ms": {stage: float(np.max(values)) for stage, values in latencies.items()},
-        **{key: _nanmean(values) for key, values in estimate_errors.items()},
+        **{key: mean_interval(np.array(values))[0] for key, values in estimate_errors.items()},
     }
     return records, extra

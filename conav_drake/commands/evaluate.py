@@ -61,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
             crowd_reacts=crowd_reacts,
             filter=False if args.no_filter else None, stop=False if args.no_stop else None,
         )
-        records, extra = run_drake_episodes(config, args.episodes, progress=True)
+        records, figures = run_drake_episodes(config, args.episodes, progress=True)
+        extra = dict(figures, filter=config.filter, stop=config.stop, perception=config.perception)
         scenario = episode_world(config).config
         batch = 1
     else:
@@ -79,8 +80,7 @@ def run(args: argparse.Namespace) -> int:
         records, extra = run_episodes(world, policy, args.episodes, progress=True), {}
         batch = world.num_envs
     summary = summarize(records)
-    if args.engine == "drake":
-        summary.update(extra, filter=config.filter, stop=config.stop, perception=config.perception)
+    summary.update(extra)
     # Episode by episode, for paired comparisons of two runs (Drake: seeds seed, seed + 1, ...).
     summary["outcomes"] = [OUTCOME_NAMES[int(code)] for code in records["outcome"]]
     summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=scenario.humans,
