@@ -42,6 +42,12 @@ from conav_drake.robot import (
 )
 from conav_drake.scene import add_static_obstacles
 
+
+def diagram_safety_stop() -> SafetyStopConfig:
+    """The diagram's stop: the fast world's (stop_before_contact_loss) looking 0.1 s ahead."""
+    return dataclasses.replace(stop_before_contact_loss(), lookahead_s=0.1)
+
+
 CHOICES = {
     "perception": ("ground_truth", "ekf"),
     "crowd_geometry": ("legs", "cylinder"),
@@ -66,8 +72,15 @@ class CoNavDiagramConfig:
     stop: bool = True  # the Fig. 8 safety stop
     # Where the stop acts: at 0.20 m, before the EpisodeMonitor ends the episode at 0.25 m (as the
     # fast world's stop arm; SafetyStopConfig's own defaults are the paper's 0.25 m, which could
-    # never act first).
-    safety_stop: SafetyStopConfig = dataclasses.field(default_factory=stop_before_contact_loss)
+    # never act first), and 0.1 s ahead along the base's velocity: the check period (0.05 s) plus
+    # the base's time to stand (0.05 s), which a base at walking speed would otherwise spend
+    # moving 8 cm past the threshold (docs/diagram.md, session 7).
+    safety_stop: SafetyStopConfig = dataclasses.field(default_factory=diagram_safety_stop)
+    # How often the stop checks the estimated distance; None: once per control tick (dt), as in the
+    # fast world. 0.05 s: after every scan's EKF update and every control tick, so it can brake
+    # between ticks when a patient pauses just after one. It must divide dt, so each new command
+    # passes the stop at once.
+    stop_period_s: Optional[float] = 0.05
     # How far inside the 0.25 m the filter keeps the estimated handle-patient distance
     # (SafetyFilterConfig.contact_margin_m). The EKF's in-loop position error is 0.06-0.07 m RMSE;
     # 0.06 traded contact loss for timeouts (6 -> 2 % and 13 -> 20 %, docs/diagram.md).
@@ -86,6 +99,11 @@ class CoNavDiagramConfig:
     # and the stop (the patient looks farther back), while the carried estimate overshoots a patient
     # who has just paused; 200 episodes showed no difference in contact loss (docs/diagram.md).
     ekf_predict_to_output_time: bool = False
+    # True: the filter and the stop get, of the EKF's hands estimate and this scan's measured leg
+    # midpoint (+ reach), the one farther from the handle (GaitEkf.conservative_position). At a
+    # pause the EKF's constant-velocity model carries the estimate on, towards the handle, for 3-4
+    # scans; the measurement stops with the patient (docs/diagram.md, session 7).
+    ekf_conservative_position: bool = True
     # The U-Net runs on the grid's cells with x in [0, detector_crop_x_m) and |y| < detector_crop_y_m / 2
     # of the rear lidar only: where the tracker can acquire the patient (x up to 1.6 m, |y| up to
     # 0.8 m) plus a margin. 48 x 48 of the 80 x 80 cells, 2.5x cheaper with the batch norms folded;
@@ -114,11 +132,11 @@ class CoNavDiagramConfig:
         check_range("filter_contact_margin_m", self.filter_contact_margin_m, 0.0, 0.2)
         for name in ("detector_crop_x_m", "detector_crop_y_m"):
             check_range(name, getattr(self, name), 0.32, 3.2)
-        for name in ("detector_fold_batch_norm", "ekf_predict_to_output_time"):
+        for name in ("detector_fold_batch_norm", "ekf_predict_to_output_time", "ekf_conservative_position"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
-        for name in ("lidar_period_s", "front_lidar_period_s"):
-            if not getattr(self, name) > 0:
+        for name in ("lidar_period_s", "front_lidar_period_s", "stop_period_s"):
+            if getattr(self, name) is not None and not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
         # Drake's YAML loader fills nested dataclasses field by field, past their own checks.
         try:
@@ -265,7 +283,8 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         )
         tracker = PatientTrackerConfig(ekf=ekf_config)
         ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S, config=tracker,
-                                      predict_to_output_time=config.ekf_predict_to_output_time))
+                                      predict_to_output_time=config.ekf_predict_to_output_time,
+                                      conservative_position=config.ekf_conservative_position))
         builder.Connect(detector.get_output_port(0), ekf.get_input_port(0))
         builder.Connect(plant.get_state_output_port(robot.base_instance), ekf.get_input_port(1))
         patient_estimate = ekf.get_output_port(0)
@@ -300,7 +319,12 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
             builder.Connect(source, safety.get_input_port(port))
         command = safety.get_output_port(0)
     if config.stop:
-        stop = add("safety_stop", SafetyStop(config.safety_stop, dt, offset_s=5 * STAGE_OFFSET_S))
+        stop_period = dt if config.stop_period_s is None else config.stop_period_s
+        ticks_per_stop = dt / stop_period
+        if abs(ticks_per_stop - round(ticks_per_stop)) > 1e-9:
+            raise ConfigError(f"stop_period_s: must divide the control tick dt = {dt} s (e.g. {dt / 5:g}), "
+                              f"got {stop_period}")
+        stop = add("safety_stop", SafetyStop(config.safety_stop, stop_period, offset_s=5 * STAGE_OFFSET_S))
         for port, source in enumerate((command, robot_state, robot_yaw, patient_estimate)):
             builder.Connect(source, stop.get_input_port(port))
         command = stop.get_output_port(0)

@@ -39,6 +39,9 @@ def test_config_typo_is_an_error_naming_the_field(tmp_path):
 def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_path):
     default = CoNavDiagramConfig()
     assert default.safety_stop.stop_distance_m < CONTACT_DISTANCE_M  # else it could never act first
+    assert default.safety_stop.lookahead_s > 0 and default.ekf_conservative_position
+    before = load_diagram_config("configs/diagram/per_tick_stop.yaml")  # sessions 3-6, documented
+    assert (before.stop_period_s, before.ekf_conservative_position, before.safety_stop.lookahead_s) == (None, False, 0.0)
     path = tmp_path / "diagram.yaml"
     path.write_text("safety_stop:\n  stop_distance_m: 0.22\n  resume_ticks: 3\n")
     config = load_diagram_config(path)
@@ -48,6 +51,39 @@ def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_
     path.write_text("safety_stop:\n  resume_distance_m: 0.5\n")
     with pytest.raises(ConfigError, match=r"safety_stop.resume_distance_m: must be <= stop_distance_m"):
         load_diagram_config(path)
+
+
+def _stop_distances(config, times):
+    """The stop's last estimated contact distance after simulating to each of `times`."""
+    from pydrake.systems.analysis import Simulator
+
+    from conav_drake.diagram import initialize_context
+
+    built = make_conav_diagram(config, log=False)
+    simulator = Simulator(built.diagram)
+    initialize_context(built, simulator.get_mutable_context())
+    simulator.Initialize()
+    stop = built.systems["safety_stop"]
+    distances = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        stop_context = stop.GetMyContextFromRoot(simulator.get_context())
+        distances.append(float(stop.GetOutputPort("contact_distance").Eval(stop_context)[0]))
+    return distances
+
+
+def test_the_stop_can_check_between_control_ticks():
+    # Control ticks at 0 and 0.25 s (+5 ms for the stop); the robot moves in between.
+    per_tick = _stop_distances(CoNavDiagramConfig(**FAST, stop_period_s=None), (0.03, 0.08, 0.2))
+    assert per_tick[0] == per_tick[1] == per_tick[2]  # checked once per control tick only
+    assert CoNavDiagramConfig().stop_period_s == 0.05  # the default: after every scan and tick
+    per_scan = _stop_distances(CoNavDiagramConfig(**FAST), (0.03, 0.08, 0.2))
+    assert per_scan[0] == per_tick[0]  # the same first check
+    assert per_scan[1] != per_scan[0] and per_scan[2] != per_scan[1]  # re-checked at 0.055 and 0.155 s
+    with pytest.raises(ConfigError, match=r"stop_period_s: must divide the control tick dt = 0.25 s"):
+        make_conav_diagram(CoNavDiagramConfig(**FAST, stop_period_s=0.07), log=False)
+    with pytest.raises(ConfigError, match=r"stop_period_s: must be > 0"):
+        CoNavDiagramConfig(stop_period_s=0.0)
 
 
 def test_the_filter_gets_the_plants_base_lag_and_the_configured_contact_margin():

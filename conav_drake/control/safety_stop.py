@@ -2,7 +2,7 @@
 
 A two-state machine per episode, batched over B episodes with numpy:
 
-    MOVING  --(d_pr > stop_distance_m, or no patient estimate)-->  STOPPED
+    MOVING  --(d_pr + lookahead_s * (growth rate of d_pr) > stop_distance_m, or no patient estimate)-->  STOPPED
     STOPPED --(d_pr <= resume_distance_m for resume_ticks ticks in a row)-->  MOVING
 
 While STOPPED the base command is zero. resume_distance_m < stop_distance_m is the hysteresis:
@@ -10,6 +10,12 @@ an estimate that jitters around 0.25 m does not make the base start and stop eve
 paper gives the stop threshold only (Sec. 5.3: stop "when the distance between the robot and
 the patient exceeds a certain threshold, such as 0.25 m"); the resume rule and its numbers are
 ours, and configurable.
+
+`lookahead_s` (default 0: the paper's rule) stops the base before the distance gets there: a base
+checked every T seconds that needs a time constant tau to stand still travels about v (T + tau)
+past a plain threshold (measured in the Drake diagram, docs/diagram.md). The caller gives the rate
+at which d_pr grows (the handle's velocity along d_pr, with the patient assumed standing: a pause
+is exactly when the patient's estimate is late), and only a growing distance counts.
 """
 
 import dataclasses
@@ -26,6 +32,7 @@ class SafetyStopConfig:
     resume_distance_m: float = 0.20
     resume_ticks: int = 2  # ticks in contact before moving again
     stop_when_patient_unknown: bool = True  # a NaN / inf distance (no estimate) stops the base
+    lookahead_s: float = 0.0  # stop when d_pr + lookahead_s * its growth rate exceeds stop_distance_m
 
     def __post_init__(self) -> None:
         check_positive("stop_distance_m", self.stop_distance_m)
@@ -35,6 +42,7 @@ class SafetyStopConfig:
                 f"resume_distance_m: must be <= stop_distance_m ({self.stop_distance_m}), got {self.resume_distance_m}"
             )
         check_range("resume_ticks", self.resume_ticks, 1)
+        check_range("lookahead_s", self.lookahead_s, 0.0, 1.0)
 
 
 def stop_before_contact_loss() -> SafetyStopConfig:
@@ -77,8 +85,11 @@ class SafetyStop:
         self.stopped[which] = False
         self._in_contact_ticks[which] = 0
 
-    def step(self, contact_distances, commands) -> StopDecision:
-        """Advances one tick with d_pr (B,) (NaN/inf = no estimate) and the commands (B, 2) to gate."""
+    def step(self, contact_distances, commands, growth_rates=None) -> StopDecision:
+        """Advances one tick with d_pr (B,) (NaN/inf = no estimate) and the commands (B, 2) to gate.
+
+        growth_rates (B,): how fast d_pr grows now (m/s), needed when lookahead_s > 0.
+        """
         c = self.config
         distances = np.asarray(contact_distances, dtype=np.float64).reshape(-1)
         commands = np.asarray(commands, dtype=np.float64)
@@ -89,8 +100,16 @@ class SafetyStop:
             raise ValueError(f"commands: must have shape ({batch}, 2), got {commands.shape}")
         if np.any(np.isnan(commands)):
             raise ValueError("commands: must not contain NaN")
+        reach = distances
+        if c.lookahead_s > 0.0:
+            if growth_rates is None:
+                raise ValueError(f"growth_rates: needed with lookahead_s = {c.lookahead_s} (> 0)")
+            rates = np.asarray(growth_rates, dtype=np.float64).reshape(-1)
+            if rates.shape != (batch,) or np.any(np.isnan(rates)):
+                raise ValueError(f"growth_rates: must be {batch} numbers (no NaN), got shape {rates.shape}")
+            reach = distances + c.lookahead_s * np.maximum(rates, 0.0)
         unknown = ~np.isfinite(distances)
-        lost = np.where(unknown, c.stop_when_patient_unknown, distances > c.stop_distance_m)
+        lost = np.where(unknown, c.stop_when_patient_unknown, reach > c.stop_distance_m)
         close = np.isfinite(distances) & (distances <= c.resume_distance_m)
         self._in_contact_ticks = np.where(close, self._in_contact_ticks + 1, 0)
         was_stopped = self.stopped.copy()

@@ -121,7 +121,10 @@ class FilterLayer:
 
 
 class StopLayer:
-    """The Fig. 8 safety stop on the world's handle-to-hands distance, batched."""
+    """The Fig. 8 safety stop on the world's handle-to-hands distance, batched.
+
+    The world's base takes the command at once (Eq. 8), so the distance's growth rate for a
+    look-ahead (SafetyStopConfig.lookahead_s) is the command's component along it."""
 
     def __init__(self, world, config: SafetyStopConfig):
         self.world = world
@@ -131,8 +134,10 @@ class StopLayer:
 
     def __call__(self, actions: np.ndarray) -> np.ndarray:
         w = self.world
-        d_pr = np.linalg.norm(w.handle_position() - w.patient_position, axis=-1)
-        decision = self.stop.step(d_pr, actions)
+        offset = w.handle_position() - w.patient_position
+        d_pr = np.linalg.norm(offset, axis=-1)
+        growth = np.einsum("bi,bi->b", offset, actions) / np.maximum(d_pr, 1e-9)
+        decision = self.stop.step(d_pr, actions, growth)
         self.calls += len(d_pr)
         self.stopped_steps += int(decision.stopped.sum())
         return decision.commands

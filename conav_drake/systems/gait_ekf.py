@@ -9,6 +9,10 @@ the stop:
 - position: the patient's hands, estimated as the tracked leg midpoint (the pelvis) plus the
   patient's reach (platform.PATIENT_REACH_M) towards the handle, along the robot's heading;
 - velocity: the EKF's gait velocity, rotated from {R} into the world;
+- with `conservative_position` (default off), for the contact constraints: of that position and
+  this scan's measured one (the two legs it fused: their midpoint plus the reach), the one farther
+  from the handle. At a pause onset the EKF's constant-velocity model carries the estimate on
+  towards the handle for a few scans, while the measurement stops with the patient;
 - with `predict_to_output_time` (default on), at the output's time: the position is carried
   forward from the last scan with the estimated velocity. Held at the scan instead, the estimate the
   4 Hz control tick reads is on average 0.07 s old and lags a walking patient by 0.03 m; the
@@ -65,12 +69,14 @@ def _load_track(vector: np.ndarray, tracker: PatientTracker) -> PatientTracker:
 
 class GaitEkf(LeafSystem):
     def __init__(self, period_s: float, offset_s: float = 0.0, config: PatientTrackerConfig | None = None, max_legs: int = 16,
-                 predict_to_output_time: bool = True):
+                 predict_to_output_time: bool = True, conservative_position: bool = False):
         super().__init__()
         if period_s <= 0:
             raise ValueError(f"period_s: must be > 0, got {period_s}")
         self._period = period_s
         self._predict = bool(predict_to_output_time)
+        self._conservative = bool(conservative_position)
+        self._handle = np.asarray(platform.HANDLE_IN_BASE[:2])  # in {R}, as the tracker's positions
         self.DeclareVectorInputPort("detections", 3 * max_legs)
         self.DeclareVectorInputPort("base_state", 6)
         # The tracker is a calculator; its memory (the EKF's state, covariance, time since the last
@@ -111,6 +117,10 @@ class GaitEkf(LeafSystem):
         track.set_value(_track_vector(tracker))
         if estimate.has_patient:
             hands_in_robot = estimate.position + np.array([platform.PATIENT_REACH_M, 0.0])
+            if self._conservative and len(estimate.legs_used) == 2:
+                measured = estimate.legs_used.mean(axis=0) + np.array([platform.PATIENT_REACH_M, 0.0])
+                if np.linalg.norm(measured - self._handle) > np.linalg.norm(hands_in_robot - self._handle):
+                    hands_in_robot = measured
             hands = pose[:2] + rotate(np.array([pose[2]]), hands_in_robot)[0]
             velocity = rotate(np.array([pose[2]]), estimate.velocity)[0]
             spread = float(np.trace(estimate.covariance[2:, 2:]))

@@ -1,8 +1,10 @@
 """SafetyStop: the paper's Fig. 8 stop, a thin wrapper over conav_drake.control.safety_stop.
 
-Each control tick it computes the estimated handle-to-patient distance d_pr from the robot's pose
-(the handle is fixed in {R}) and the patient estimate, advances the stop state machine (stop
-beyond 0.25 m, resume with hysteresis) and holds the gated command.
+Every period_s (the control tick, or a divisor of it to brake between ticks) it computes the
+estimated handle-to-patient distance d_pr from the robot's pose (the handle is fixed in {R}) and
+the patient estimate, and the rate at which the base's velocity makes it grow, advances the stop
+state machine (stop beyond 0.25 m, or before it with the config's look-ahead; resume with
+hysteresis) and holds the gated command.
 
 Ports
 - input  `velocity_command` (2,)
@@ -51,13 +53,20 @@ class SafetyStop(LeafSystem):
 
     def contact_distance(self, context) -> float:
         """d_pr from the robot's pose and the patient estimate (inf when there is none)."""
-        position = self.get_input_port(1).Eval(context)[:2]
+        return self._contact(context)[0]
+
+    def _contact(self, context) -> tuple[float, float]:
+        """d_pr and how fast the base's velocity makes it grow with the patient standing (0 without
+        an estimate). The handle moves with the base's linear velocity (a turning base adds w x r; our
+        policies do not turn it)."""
+        robot = self.get_input_port(1).Eval(context)
         yaw = float(self.get_input_port(2).Eval(context)[0])
         hands = self.get_input_port(3).Eval(context)[:2]
         if not np.all(np.isfinite(hands)):
-            return math.inf
-        handle = position + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0]
-        return float(np.linalg.norm(handle - hands))
+            return math.inf, 0.0
+        offset = robot[:2] + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0] - hands
+        distance = float(np.linalg.norm(offset))
+        return distance, float(offset @ robot[2:4]) / distance if distance > 0.0 else 0.0
 
     @timed
     def _tick(self, context, state) -> None:
@@ -65,8 +74,8 @@ class SafetyStop(LeafSystem):
         memory = state.get_mutable_discrete_state(self._memory)
         logic.set_memory(memory.get_value())
         command = self.get_input_port(0).Eval(context)
-        distance = self.contact_distance(context)
-        decision = logic.step(np.array([distance]), command[None])
+        distance, growth = self._contact(context)
+        decision = logic.step(np.array([distance]), command[None], np.array([growth]))
         state.get_mutable_discrete_state(self._command).set_value(decision.commands[0])
         state.get_mutable_discrete_state(self._stopped).set_value([float(decision.stopped[0])])
         state.get_mutable_discrete_state(self._distance).set_value([distance])

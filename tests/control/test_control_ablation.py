@@ -104,6 +104,17 @@ def test_filtered_commands_respect_the_cap_and_the_stop_zeroes_them_when_contact
     assert np.all(np.linalg.norm(actions[[0, 2, 3]], axis=1) > 0)
 
 
+def test_the_stop_layer_looks_ahead_along_the_command():
+    world = CoNavWorld(scenario_config("circle_crossing", humans=0), 2, seed=2)
+    world.reset()
+    world.patient_position[:] = world.handle_position() - np.array([0.1, 0.0])  # d_pr = 0.1 m
+    offset = world.handle_position() - world.patient_position
+    away = offset / np.linalg.norm(offset, axis=1, keepdims=True)  # the handle leaving the hands
+    layer = StopLayer(world, SafetyStopConfig(stop_distance_m=0.15, resume_distance_m=0.1, lookahead_s=0.25))
+    commands = np.stack([0.4 * away[0], -0.4 * away[1]])  # +0.1 m over the look-ahead, and -0.1 m
+    np.testing.assert_array_equal(layer(commands), [[0.0, 0.0], commands[1]])
+
+
 def test_ray_tasks_give_the_same_numbers_as_one_process():
     pytest.importorskip("ray")
     config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "filters": ["osqp"]})

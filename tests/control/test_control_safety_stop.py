@@ -77,3 +77,19 @@ def test_memory_round_trip_resumes_the_same_machine():
         x, y = a.step(np.array(d), np.ones((2, 2))), b.step(np.array(d), np.ones((2, 2)))
         np.testing.assert_array_equal(x.commands, y.commands)
         np.testing.assert_array_equal(x.stopped, y.stopped)
+
+
+def test_lookahead_stops_early_only_while_the_distance_grows():
+    config = SafetyStopConfig(stop_distance_m=0.20, resume_distance_m=0.15, resume_ticks=1, lookahead_s=0.1)
+    # 0.15 m growing at 0.8 m/s would be 0.23 m in 0.1 s: stop now. Shrinking, or slow: keep going.
+    assert SafetyStop(config).step([0.15], GO, [0.8]).stopped[0]
+    assert not SafetyStop(config).step([0.15], GO, [-3.0]).stopped[0]
+    assert not SafetyStop(config).step([0.15], GO, [0.4]).stopped[0]
+    # Without a look-ahead the rate is ignored: the paper's plain threshold.
+    assert not SafetyStop(SafetyStopConfig(stop_distance_m=0.20)).step([0.15], GO, [5.0]).stopped[0]
+    with pytest.raises(ValueError, match="growth_rates: needed with lookahead_s"):
+        SafetyStop(config).step([0.15], GO)
+    with pytest.raises(ValueError, match="growth_rates: must be 1 numbers"):
+        SafetyStop(config).step([0.15], GO, [np.nan])
+    with pytest.raises(ConfigError, match="lookahead_s"):
+        SafetyStopConfig(lookahead_s=-0.1)

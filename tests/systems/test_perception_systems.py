@@ -114,3 +114,30 @@ def test_ekf_estimate_is_carried_to_the_output_time(rear_detections, predict):
     expected = at_scan[:2] + (0.08 * at_scan[2:] if predict else 0.0)
     np.testing.assert_allclose(later[:2], expected, atol=1e-12)
     np.testing.assert_array_equal(later[2:], at_scan[2:])
+
+
+def _pause_after_walking(detections, conservative):
+    """The estimate at a scan where legs that walked towards the robot for 1.5 s have stopped."""
+    ekf = GaitEkf(period_s=0.1, predict_to_output_time=False, conservative_position=conservative)
+    context = ekf.CreateDefaultContext()
+    ekf.get_input_port(1).FixValue(context, np.zeros(6))  # the robot stands at the origin
+    walking = detections.reshape(-1, 3).copy()
+    walking[:, 0] += 0.45  # start 0.45 m farther back, then walk in at 0.3 m/s and stop
+    for k in range(16):
+        walking[:, 0] -= 0.3 * 0.1 * (0 < k < 15)
+        ekf.get_input_port(0).FixValue(context, walking.ravel())
+        ekf.ExecuteForcedEvents(context)
+    return ekf.get_output_port(0).Eval(context).copy()
+
+
+def test_ekf_conservative_position_is_the_farther_of_estimate_and_measurement(rear_detections):
+    detections, hands = rear_detections
+    handle = np.asarray(platform.HANDLE_IN_BASE[:2])  # the robot is at the origin, heading +x
+    plain = _pause_after_walking(detections, conservative=False)
+    careful = _pause_after_walking(detections, conservative=True)
+    # The EKF's constant-velocity model carries the estimate on past the stopped legs, towards the
+    # handle; the conservative output keeps this scan's measured position, farther from the handle.
+    assert np.linalg.norm(careful[:2] - handle) > np.linalg.norm(plain[:2] - handle) + 0.005
+    stopped_at = hands - np.array([0.45 - 14 * 0.03, 0.0])  # the rear lidar's +x is the world's -x
+    assert np.linalg.norm(careful[:2] - stopped_at) < 0.02
+    np.testing.assert_array_equal(careful[2:], plain[2:])  # the gait velocity is the EKF's either way

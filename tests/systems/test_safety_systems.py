@@ -71,3 +71,17 @@ def test_stop_state_machine_in_the_context():
     assert system.get_output_port(2).Eval(context)[0] == math.inf
     with pytest.raises(ValueError, match="period_s"):
         SafetyStop(SafetyStopConfig(), period_s=0.0)
+
+
+def test_stop_looks_ahead_along_the_base_velocity():
+    system = SafetyStop(SafetyStopConfig(stop_distance_m=0.20, lookahead_s=0.1), period_s=0.05)
+    stopped = {}
+    for vx in (0.8, -0.8):  # the handle leaving the hands at 0.8 m/s, or coming back
+        context = system.CreateDefaultContext()
+        system.get_input_port(0).FixValue(context, [0.5, 0.0])
+        system.get_input_port(1).FixValue(context, [0.0, 0.0, vx, 0.0])
+        system.get_input_port(2).FixValue(context, [0.0])
+        system.get_input_port(3).FixValue(context, [HANDLE[0] - 0.15, HANDLE[1], 0.0, 0.0])  # hands 0.15 m behind
+        system.ExecuteForcedEvents(context)
+        stopped[vx] = bool(system.get_output_port(1).Eval(context)[0])
+    assert stopped == {0.8: True, -0.8: False}
