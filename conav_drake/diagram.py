@@ -100,10 +100,12 @@ class CoNavDiagramConfig:
     # who has just paused; 200 episodes showed no difference in contact loss (docs/diagram.md).
     ekf_predict_to_output_time: bool = False
     # True: the filter and the stop get, of the EKF's hands estimate and this scan's measured leg
-    # midpoint (+ reach), the one farther from the handle (GaitEkf.conservative_position). At a
+    # midpoint (+ reach), the one farther from the handle (GaitEkf.conservative_position): at a
     # pause the EKF's constant-velocity model carries the estimate on, towards the handle, for 3-4
-    # scans; the measurement stops with the patient (docs/diagram.md, session 7).
-    ekf_conservative_position: bool = True
+    # scans, while the measurement stops with the patient. With the per-tick stop it cut contact
+    # loss from 7.0 to 2.5 %; on top of the default stop (every 0.05 s, 0.1 s look-ahead) it
+    # changed nothing (0.0 % either way, docs/diagram.md, session 7), so it is off.
+    ekf_conservative_position: bool = False
     # The U-Net runs on the grid's cells with x in [0, detector_crop_x_m) and |y| < detector_crop_y_m / 2
     # of the rear lidar only: where the tracker can acquire the patient (x up to 1.6 m, |y| up to
     # 0.8 m) plus a margin. 48 x 48 of the 80 x 80 cells, 2.5x cheaper with the batch norms folded;

@@ -39,9 +39,9 @@ def test_config_typo_is_an_error_naming_the_field(tmp_path):
 def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_path):
     default = CoNavDiagramConfig()
     assert default.safety_stop.stop_distance_m < CONTACT_DISTANCE_M  # else it could never act first
-    assert default.safety_stop.lookahead_s > 0 and default.ekf_conservative_position
+    assert default.safety_stop.lookahead_s > 0
     before = load_diagram_config("configs/diagram/per_tick_stop.yaml")  # sessions 3-6, documented
-    assert (before.stop_period_s, before.ekf_conservative_position, before.safety_stop.lookahead_s) == (None, False, 0.0)
+    assert (before.stop_period_s, before.safety_stop.lookahead_s) == (None, 0.0)
     path = tmp_path / "diagram.yaml"
     path.write_text("safety_stop:\n  stop_distance_m: 0.22\n  resume_ticks: 3\n")
     config = load_diagram_config(path)
