@@ -41,7 +41,6 @@ from conav_drake.robot import (
     set_default_start_state,
 )
 from conav_drake.scene import add_static_obstacles
-from conav_drake.world.observation import POLICY_VELOCITIES
 
 
 def diagram_safety_stop() -> SafetyStopConfig:
@@ -51,7 +50,6 @@ def diagram_safety_stop() -> SafetyStopConfig:
 
 CHOICES = {
     "perception": ("ground_truth", "ekf"),
-    "policy_velocity": POLICY_VELOCITIES,
     "crowd_geometry": ("legs", "cylinder"),
     "detector": ("unet", "classical"),
 }
@@ -70,10 +68,6 @@ class CoNavDiagramConfig:
     crowd_reacts: Optional[bool] = True
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
     policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
-    # The robot velocity the policy observes: "robot", the measured base velocity, or "command",
-    # its own last command (what it saw in training, where the base takes the command at once and
-    # nothing filters it; the fast world's SafetyStack option, docs/diagram.md, session 7).
-    policy_velocity: str = "robot"
     filter: bool = True  # the OSQP safety filter between the policy and the base
     stop: bool = True  # the Fig. 8 safety stop
     # Where the stop acts: at 0.20 m, before the EpisodeMonitor ends the episode at 0.25 m (as the
@@ -303,7 +297,6 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         lambda observer: load_any_policy(config.policy, observer),
         front_lidar_angles=lidars["front_lidar"].angles,
         offset_s=3 * STAGE_OFFSET_S,
-        policy_velocity=config.policy_velocity,
     ))
     builder.Connect(robot_state, policy.get_input_port(0))
     builder.Connect(robot_yaw, policy.get_input_port(1))

@@ -2,7 +2,6 @@
 
 Usage: .venv/bin/python scripts/select_checkpoint.py RUN_DIR [--scenario circle_crossing] [--humans 5 10 17]
        [--episodes 200] [--seed 500] [--crowd-reacts yes|no] [--last K] [--filter] [--stop]
-       [--policy-velocity robot|command]
 Reads RUN_DIR/checkpoints/policy_*.safetensors (written by `conav train --keep-checkpoints`),
 evaluates each on the scenario (default circle crossing) at each human count with a validation seed (not the Table 1
 seed, 1000, so the selection does not tune on the test episodes), prints one row per checkpoint
@@ -30,15 +29,14 @@ from conav_drake.world.world import CoNavWorld
 
 
 def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, seed: int, reacts: bool,
-             safety_filter: bool = False, stop: bool = False, policy_velocity: str = "command") -> dict:
+             safety_filter: bool = False, stop: bool = False) -> dict:
     scenario = scenario_config(scenario_name, humans=humans, crowd_reacts=reacts)
     world = CoNavWorld(scenario_for_policy(scenario, str(checkpoint)), min(64, episodes), seed=seed)
     policy = load_any_policy(str(checkpoint), world)
     if safety_filter or stop:
         # As deployed (and as `conav train --filter --stop` trains): the ablation's filter and stop.
         policy = SafetyStack(policy, FilterLayer(world, SafetyFilterConfig.for_scenario(scenario)) if safety_filter else None,
-                             StopLayer(world, stop_before_contact_loss()) if stop else None,
-                             policy_velocity, scenario.robot.max_speed_mps)
+                             StopLayer(world, stop_before_contact_loss()) if stop else None)
     return summarize(run_episodes(world, policy, episodes))["metrics"]
 
 
@@ -53,8 +51,6 @@ def main() -> None:
     parser.add_argument("--last", type=int, default=None, help="only the last K checkpoints")
     parser.add_argument("--filter", action="store_true", help="evaluate with the OSQP safety filter")
     parser.add_argument("--stop", action="store_true", help="evaluate with the safety stop")
-    parser.add_argument("--policy-velocity", choices=("robot", "command"), default="command",
-                        help="with --filter/--stop: the robot velocity the policy observes (AblationConfig.policy_velocity)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoints = sorted((args.run_dir / "checkpoints").glob("policy_*.safetensors"))
@@ -65,7 +61,7 @@ def main() -> None:
     rows = []
     for checkpoint in tqdm(checkpoints, desc="checkpoints"):
         cells = {h: evaluate(checkpoint, args.scenario, h, args.episodes, args.seed, args.crowd_reacts == "yes",
-                          args.filter, args.stop, args.policy_velocity) for h in args.humans}
+                          args.filter, args.stop) for h in args.humans}
         row = {"checkpoint": str(checkpoint),
                "success": float(np.mean([c["success"] for c in cells.values()])),
                "contact_loss": float(np.mean([c["contact_loss"] for c in cells.values()])),

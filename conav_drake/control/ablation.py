@@ -63,10 +63,6 @@ class AblationConfig:
         default_factory=lambda: {"osqp": SafetyFilterConfig()}
     )
     stop: SafetyStopConfig = dataclasses.field(default_factory=stop_before_contact_loss)
-    # The robot velocity a policy behind the layer observes: "command", its own last command (what
-    # it would see without the layer; default since session 7), or "robot", the world's, i.e. the
-    # layer's output (sessions 1-6). world_adapter.SafetyStack; docs/control.md.
-    policy_velocity: Literal["robot", "command"] = "command"
     mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
     checkpoints: dict[str, str] = dataclasses.field(
         default_factory=lambda: {name: f"models/policies/{name}.safetensors" for name in LEARNED}
@@ -184,8 +180,7 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     if cell.filter != "off":
         filter_layer = FilterLayer(world, config.filter_variants[cell.filter], config.human_source)
     stop_layer = StopLayer(world, config.stop) if cell.stop == "on" else None
-    stack = SafetyStack(policy, filter_layer, stop_layer, config.policy_velocity, scenario.robot.max_speed_mps)
-    records = run_episodes(world, stack, cell.episodes)
+    records = run_episodes(world, SafetyStack(policy, filter_layer, stop_layer), cell.episodes)
     summary = summarize(records)
     result = {
         "cell": dataclasses.asdict(cell),

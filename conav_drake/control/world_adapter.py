@@ -1,7 +1,7 @@
 """The safety layer and the MPC in the fast world (conav_drake.world): per-episode states and wrappers.
 
 What the safety layer knows about each episode of a `CoNavWorld` (duck-typed; nothing from the
-world package is imported at module level):
+world package is imported):
 - robot: position, fixed heading, disc radius (the world's robot config);
 - humans: `human_source` "truth" gives every present human within `sensing_range_m` with its true
   position and velocity, as the robot's front and rear lidars together (2 x 270 degrees) would
@@ -16,12 +16,10 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import math
 from typing import Literal
 
 import numpy as np
 
-from conav_drake.config import ConfigError
 from conav_drake.control.mpc import MpcConfig, MpcController
 from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStop, SafetyStopConfig
@@ -188,36 +186,13 @@ class MpcPolicy:
 
 
 class SafetyStack:
-    """policy -> optional safety filter -> optional safety stop, with the world's policy protocol.
+    """policy -> optional safety filter -> optional safety stop, with the world's policy protocol."""
 
-    `policy_velocity` is what the policy's observation gives as the robot's velocity: "robot", the
-    world's (the command the layer let through), or "command", the policy's own last command
-    limited to `max_speed_mps` as the world limits it: what it would see without the layer. A
-    filter that slows the robot then does not also take the policy outside the states it was
-    trained in (measured: fewer timeouts, docs/control.md, session 7).
-    """
-
-    def __init__(self, policy, filter_layer: FilterLayer | None = None, stop_layer: StopLayer | None = None,
-                 policy_velocity: str = "robot", max_speed_mps: float = math.inf):
-        from conav_drake.world.observation import POLICY_VELOCITIES
-
-        if policy_velocity not in POLICY_VELOCITIES:
-            raise ConfigError(f"policy_velocity: must be one of {list(POLICY_VELOCITIES)}, got {policy_velocity!r}")
+    def __init__(self, policy, filter_layer: FilterLayer | None = None, stop_layer: StopLayer | None = None):
         self.policy, self.filter_layer, self.stop_layer = policy, filter_layer, stop_layer
-        self.policy_velocity, self.max_speed_mps = policy_velocity, max_speed_mps
-        self._last_command: np.ndarray | None = None  # (B, 2), zero after a reset: the robot starts at rest
 
     def __call__(self, observation) -> np.ndarray:
-        if self.policy_velocity == "command":
-            from conav_drake.world.observation import with_robot_velocity
-            from conav_drake.world.world import limit_speed
-
-            if self._last_command is None:
-                self._last_command = np.zeros((len(observation["robot_node"]), 2))
-            actions = np.asarray(self.policy(with_robot_velocity(observation, self._last_command)), dtype=float)
-            self._last_command = limit_speed(actions, self.max_speed_mps)
-        else:
-            actions = np.asarray(self.policy(observation), dtype=float)
+        actions = np.asarray(self.policy(observation), dtype=float)
         if self.filter_layer is not None:
             actions = self.filter_layer(observation, actions)
         if self.stop_layer is not None:
@@ -228,8 +203,6 @@ class SafetyStack:
         self.policy.reset(done)
         if self.stop_layer is not None:
             self.stop_layer.reset(done)
-        if self._last_command is not None:
-            self._last_command[np.asarray(done, dtype=bool)] = 0.0
 
 
 class SafetyLayerEnv:

@@ -8,9 +8,7 @@ lidar vector is the diagram's PlanarLidar scan, sampled at the observation's bea
 policy (learned or scripted, the fast world's protocol) runs on the system; its recurrent state
 (a learned policy's GRU states) and the observer's belief about unseen humans are discrete state
 of the context, restored before and saved after every tick. The command is clipped to
-|v| <= v_max as the fast world clips it. With `policy_velocity="command"` the observation's robot
-velocity is the policy's own last command instead of the measured base velocity (the fast world's
-`SafetyStack` option: what the policy would see with no safety layer and an instant base).
+|v| <= v_max as the fast world clips it.
 
 Ports
 - input  `robot_state` (4,): x, y, vx, vy
@@ -33,10 +31,9 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from conav_drake.config import ConfigError
 from conav_drake.systems.timing import timed
-from conav_drake.world.observation import POLICY_VELOCITIES, lidar_beam_angles, lidar_features
-from conav_drake.world.world import CoNavWorld, limit_speed
+from conav_drake.world.observation import lidar_beam_angles, lidar_features
+from conav_drake.world.world import CoNavWorld
 
 
 def nearest_beams(source_angles: np.ndarray, target_angles: np.ndarray) -> np.ndarray:
@@ -45,15 +42,11 @@ def nearest_beams(source_angles: np.ndarray, target_angles: np.ndarray) -> np.nd
 
 
 class CoNavPolicy(LeafSystem):
-    def __init__(self, world: CoNavWorld, policy_factory, front_lidar_angles: np.ndarray | None = None, offset_s: float = 0.0,
-                 policy_velocity: str = "robot"):
+    def __init__(self, world: CoNavWorld, policy_factory, front_lidar_angles: np.ndarray | None = None, offset_s: float = 0.0):
         """`policy_factory(world) -> policy` builds the policy on the observer world."""
         super().__init__()
         if world.num_envs != 1:
             raise ValueError(f"world: one episode at a time, got num_envs={world.num_envs}")
-        if policy_velocity not in POLICY_VELOCITIES:
-            raise ConfigError(f"policy_velocity: must be one of {list(POLICY_VELOCITIES)}, got {policy_velocity!r}")
-        self._command_feedback = policy_velocity == "command"
         observer = copy.deepcopy(world)
         # The diagram measures the patient with the EKF: no synthetic noise on top.
         observation = dataclasses.replace(observer.config.observation, patient_velocity_noise_mps=0.0,
@@ -118,8 +111,7 @@ class CoNavPolicy(LeafSystem):
         world = self._observer
         robot = self.get_input_port(0).Eval(context)
         humans = self.get_input_port(2).Eval(context).reshape(-1, 4)
-        world.robot_position[0] = robot[:2]
-        world.robot_velocity[0] = context.get_discrete_state(self._command).get_value() if self._command_feedback else robot[2:]
+        world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
         world.robot_heading[0] = self.get_input_port(1).Eval(context)[0]
         world.human_position[0], world.human_velocity[0] = humans[:, :2], humans[:, 2:]
         patient = self.get_input_port(3).Eval(context)
@@ -138,9 +130,12 @@ class CoNavPolicy(LeafSystem):
         hidden = state.get_mutable_discrete_state(self._hidden)
         if self._hidden_spec:
             self._set_hidden(hidden.get_value())
-        command = limit_speed(np.asarray(self._policy(observation), dtype=float), self._v_max)[0]
+        command = np.asarray(self._policy(observation), dtype=float)[0]
         if self._hidden_spec:
             hidden.set_value(self._get_hidden())
+        speed = float(np.linalg.norm(command))
+        if speed > self._v_max:
+            command = command * (self._v_max / speed)
         state.get_mutable_discrete_state(self._command).set_value(command)
         value = getattr(self._policy, "last_value", None)
         state.get_mutable_discrete_state(self._value).set_value([float(value[0]) if value is not None else np.nan])

@@ -29,19 +29,6 @@ from conav_drake.platform import FRONT_LIDAR_XY_YAW, LIDAR_FOV_RAD
 from conav_drake.world.config import ObservationConfig, ScenarioConfig
 
 ROBOT_NODE_SIZE = 9  # the paper's x^t; ObservationConfig.goal_offset appends 2
-# What a policy behind a safety layer observes as the robot's velocity (control.world_adapter.SafetyStack,
-# systems.conav_policy.CoNavPolicy): the robot's own, or the policy's last command.
-POLICY_VELOCITIES = ("robot", "command")
-ROBOT_VELOCITY_COLUMNS = {"robot_node": slice(2, 4), "robot_temporal_edge": slice(2, 4)}  # v_rx, v_ry
-
-
-def with_robot_velocity(observation: dict, velocity: np.ndarray) -> dict:
-    """A copy of a batched observation whose robot velocity entries read `velocity` (B, 2)."""
-    result = dict(observation)
-    for key, columns in ROBOT_VELOCITY_COLUMNS.items():
-        result[key] = np.array(observation[key], copy=True)
-        result[key][:, columns] = velocity
-    return result
 
 
 def lidar_beam_angles(config: ObservationConfig) -> np.ndarray:

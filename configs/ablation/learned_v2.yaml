@@ -11,7 +11,6 @@ crowd_reacts: true
 episodes: 200
 batch: 50
 seed: 0
-policy_velocity: robot  # as these results were measured; the default since session 7 is "command"
 workers: 1
 human_source: truth
 filter_variants:

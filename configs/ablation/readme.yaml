@@ -10,7 +10,6 @@ episodes: 200
 episodes_per_policy: {mpc: 20}
 batch: 50
 seed: 0
-policy_velocity: robot  # as these results were measured; the default since session 7 is "command"
 workers: 2
 human_source: truth
 # The fast world counts d_o < 0.3 m as a static collision (Eq. 6), so the static margins are 0.35 m.

@@ -9,7 +9,6 @@ scenarios: [circle_crossing, hospital_corridor]
 episodes: 200
 batch: 50
 seed: 0
-policy_velocity: robot  # as these results were measured; the default since session 7 is "command"
 workers: 2
 human_source: truth
 filter_variants:

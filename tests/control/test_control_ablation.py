@@ -115,47 +115,6 @@ def test_the_stop_layer_looks_ahead_along_the_command():
     np.testing.assert_array_equal(layer(commands), [[0.0, 0.0], commands[1]])
 
 
-class _Recorder:
-    """A policy that records the robot velocity it observes (robot node and temporal edge)."""
-
-    def __init__(self, commands):
-        self.commands, self.seen = commands, []
-
-    def __call__(self, observation):
-        self.seen.append((observation["robot_node"][:, 2:4].copy(), observation["robot_temporal_edge"][:, 2:4].copy()))
-        return self.commands
-
-    def reset(self, done):
-        pass
-
-
-def test_the_stack_can_show_the_policy_its_own_last_command_as_the_robot_velocity():
-    world = CoNavWorld(scenario_config("circle_crossing", humans=3), 2, seed=2)
-    obs = world.reset()
-    commands = np.array([[3.0, 0.0], [0.3, 0.1]])  # the first beyond v_max = 1 m/s
-    stop = StopLayer(world, SafetyStopConfig(stop_distance_m=0.2, resume_distance_m=0.15))
-    recorder = _Recorder(commands)
-    stack = SafetyStack(recorder, None, stop, policy_velocity="command", max_speed_mps=1.0)
-    world.patient_position[1] += np.array([0.0, 0.22])  # episode 1's stop zeroes its command
-    obs, *_ = world.step(stack(obs))
-    untouched = {key: obs[key].copy() for key in ("robot_node", "robot_temporal_edge")}
-    given = obs
-    obs, *_ = world.step(stack(obs))
-    for key, value in untouched.items():  # the stack gave the policy a copy
-        np.testing.assert_array_equal(given[key], value)
-    np.testing.assert_array_equal(obs["robot_node"][1, 2:4], [0.0, 0.0])  # the world's robot stood
-    for seen in recorder.seen[1]:  # but the policy sees what it commanded, limited to v_max
-        np.testing.assert_allclose(seen, [[1.0, 0.0], [0.3, 0.1]], atol=1e-6)
-    stack.reset(np.array([True, False]))  # a new episode starts at rest
-    stack(obs)
-    np.testing.assert_allclose(recorder.seen[2][0], [[0.0, 0.0], [0.3, 0.1]], atol=1e-6)
-    robot = _Recorder(commands)
-    SafetyStack(robot, None, None)(obs)
-    np.testing.assert_array_equal(robot.seen[0][0], obs["robot_node"][:, 2:4])
-    with pytest.raises(ConfigError, match=r"policy_velocity: must be one of \['robot', 'command'\]"):
-        SafetyStack(robot, policy_velocity="filtered")
-
-
 def test_ray_tasks_give_the_same_numbers_as_one_process():
     pytest.importorskip("ray")
     config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "filters": ["osqp"]})

@@ -120,35 +120,3 @@ def test_lidar_policies_need_the_front_scan():
     system = CoNavPolicy(world, lambda observer: make_policy("straight", observer), front_lidar_angles=angles)
     assert system.get_input_port(4).get_name() == "front_ranges"
     np.testing.assert_array_equal(nearest_beams(angles, angles[::12]), np.arange(0, 1081, 12))
-
-
-class _Recorder:
-    """A policy that records the robot velocity it observes and commands a fixed velocity."""
-
-    def __init__(self, command):
-        self.command, self.seen = np.asarray(command, dtype=float), []
-
-    def __call__(self, observation):
-        self.seen.append(observation["robot_node"][0, 2:4].copy())
-        return self.command[None]
-
-    def reset(self, done):
-        pass
-
-
-@pytest.mark.parametrize("policy_velocity", ["robot", "command"])
-def test_the_policy_observes_the_measured_velocity_or_its_own_last_command(policy_velocity):
-    world = make_world()
-    recorder = _Recorder([3.0, 0.0])  # beyond v_max: the command it gets back is the clipped one
-    system = CoNavPolicy(world, lambda observer: recorder, policy_velocity=policy_velocity)
-    context = system.CreateDefaultContext()
-    fix_inputs(system, context, world)
-    system.get_input_port(0).FixValue(context, np.array([*world.robot_position[0], 0.2, -0.1]))  # slowed by a filter
-    system.ExecuteForcedEvents(context)
-    system.ExecuteForcedEvents(context)
-    v_max = world.config.robot.max_speed_mps
-    expected = [0.0, 0.0] if policy_velocity == "command" else [0.2, -0.1]  # first tick: at rest
-    np.testing.assert_allclose(recorder.seen[0], expected, atol=1e-7)
-    np.testing.assert_allclose(recorder.seen[1], [v_max, 0.0] if policy_velocity == "command" else [0.2, -0.1], atol=1e-7)
-    with pytest.raises(ValueError, match=r"policy_velocity: must be one of \['robot', 'command'\]"):
-        CoNavPolicy(world, lambda observer: recorder, policy_velocity="filtered")
