@@ -33,7 +33,7 @@ from pydrake.systems.framework import LeafSystem
 
 from conav_drake.systems.timing import timed
 from conav_drake.world.observation import lidar_beam_angles, lidar_features
-from conav_drake.world.world import CoNavWorld
+from conav_drake.world.world import CoNavWorld, limit_speed
 
 
 def nearest_beams(source_angles: np.ndarray, target_angles: np.ndarray) -> np.ndarray:
@@ -130,12 +130,9 @@ class CoNavPolicy(LeafSystem):
         hidden = state.get_mutable_discrete_state(self._hidden)
         if self._hidden_spec:
             self._set_hidden(hidden.get_value())
-        command = np.asarray(self._policy(observation), dtype=float)[0]
+        command = limit_speed(np.asarray(self._policy(observation), dtype=float), self._v_max)[0]
         if self._hidden_spec:
             hidden.set_value(self._get_hidden())
-        speed = float(np.linalg.norm(command))
-        if speed > self._v_max:
-            command = command * (self._v_max / speed)
         state.get_mutable_discrete_state(self._command).set_value(command)
         value = getattr(self._policy, "last_value", None)
         state.get_mutable_discrete_state(self._value).set_value([float(value[0]) if value is not None else np.nan])

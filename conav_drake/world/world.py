@@ -65,6 +65,12 @@ def _norm(xy: np.ndarray) -> np.ndarray:
     return np.hypot(xy[..., 0], xy[..., 1])
 
 
+def limit_speed(velocities: np.ndarray, max_speed_mps: float) -> np.ndarray:
+    """(B, 2) velocities scaled down to |v| <= max_speed_mps, as the robot takes a command."""
+    speed = _norm(velocities)[:, None]
+    return np.where(speed > max_speed_mps, velocities * (max_speed_mps / np.where(speed > 0, speed, 1.0)), velocities)
+
+
 def reward_distances(
     robot_position: np.ndarray,
     robot_radius: float,
@@ -278,9 +284,7 @@ class CoNavWorld:
         actions = np.asarray(actions, dtype=float)
         if actions.shape != (self.num_envs, 2) or not np.all(np.isfinite(actions)):
             raise ValueError(f"actions: must be finite with shape ({self.num_envs}, 2), got shape {actions.shape}")
-        speed = _norm(actions)[:, None]
-        v_max = config.robot.max_speed_mps
-        robot_velocity = np.where(speed > v_max, actions * (v_max / np.where(speed > 0, speed, 1.0)), actions)
+        robot_velocity = limit_speed(actions, config.robot.max_speed_mps)
 
         human_velocity = self.crowd_velocities()
         hands_velocity = patient_velocity(
