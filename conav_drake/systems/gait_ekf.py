@@ -12,7 +12,8 @@ the stop:
 - with `conservative_position` (default off), for the contact constraints: of that position and
   this scan's measured one (the two legs it fused: their midpoint plus the reach), the one farther
   from the handle. At a pause onset the EKF's constant-velocity model carries the estimate on
-  towards the handle for a few scans, while the measurement stops with the patient;
+  towards the handle for a few scans, while the measurement stops with the patient (the one
+  output also feeds the policy, whose gait velocity this leaves as it is);
 - with `predict_to_output_time` (default on), at the output's time: the position is carried
   forward from the last scan with the estimated velocity. Held at the scan instead, the estimate the
   4 Hz control tick reads is on average 0.07 s old and lags a walking patient by 0.03 m; the
