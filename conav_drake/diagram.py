@@ -137,16 +137,22 @@ class CoNavDiagramConfig:
         for name in ("detector_fold_batch_norm", "ekf_predict_to_output_time", "ekf_conservative_position"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
-        for name in ("lidar_period_s", "front_lidar_period_s", "stop_period_s"):
-            if getattr(self, name) is not None and not getattr(self, name) > 0:
+        for name in ("lidar_period_s", "front_lidar_period_s"):
+            if not isinstance(getattr(self, name), (int, float)) or not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
+        if self.plant.time_step <= 0:
+            raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
+        if self.stop_period_s is not None and not (math.isfinite(self.stop_period_s)
+                                                   and self.stop_period_s >= self.plant.time_step):
+            raise ConfigError(f"stop_period_s: must be null or finite and >= plant.time_step "
+                              f"({self.plant.time_step} s), got {self.stop_period_s}")
+        if not isinstance(self.safety_stop, SafetyStopConfig):
+            raise ConfigError(f"safety_stop: must be a SafetyStopConfig mapping, got {self.safety_stop!r}")
         # Drake's YAML loader fills nested dataclasses field by field, past their own checks.
         try:
             dataclasses.replace(self.safety_stop)
         except ConfigError as error:
             raise ConfigError(f"safety_stop.{error}") from None
-        if self.plant.time_step <= 0:
-            raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
 
 
 def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDiagramConfig:
@@ -323,7 +329,7 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
     if config.stop:
         stop_period = dt if config.stop_period_s is None else config.stop_period_s
         ticks_per_stop = dt / stop_period
-        if abs(ticks_per_stop - round(ticks_per_stop)) > 1e-9:
+        if round(ticks_per_stop) < 1 or abs(ticks_per_stop - round(ticks_per_stop)) > 1e-9:
             raise ConfigError(f"stop_period_s: must divide the control tick dt = {dt} s (e.g. {dt / 5:g}), "
                               f"got {stop_period}")
         stop = add("safety_stop", SafetyStop(config.safety_stop, stop_period, offset_s=5 * STAGE_OFFSET_S))
@@ -331,7 +337,9 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
             builder.Connect(source, stop.get_input_port(port))
         command = stop.get_output_port(0)
 
-    # The patient feels the command the base gets for this tick, as in the fast world (Eq. 8).
+    # The patient feels the command the base gets for this tick, as in the fast world (Eq. 8). It
+    # samples it at the control tick only: a stop between ticks reaches the patient model at the
+    # next tick, within the model's own one-tick reaction lag.
     builder.Connect(command, gait.get_input_port(0))
 
     # Base command: [q_d, v_d] with p = 0 gains, so only (vx, vy, 0) matters.

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -82,8 +83,16 @@ def test_the_stop_can_check_between_control_ticks():
     assert per_scan[1] != per_scan[0] and per_scan[2] != per_scan[1]  # re-checked at 0.055 and 0.155 s
     with pytest.raises(ConfigError, match=r"stop_period_s: must divide the control tick dt = 0.25 s"):
         make_conav_diagram(CoNavDiagramConfig(**FAST, stop_period_s=0.07), log=False)
-    with pytest.raises(ConfigError, match=r"stop_period_s: must be > 0"):
-        CoNavDiagramConfig(stop_period_s=0.0)
+    with pytest.raises(ConfigError, match=r"stop_period_s: must divide the control tick"):
+        make_conav_diagram(CoNavDiagramConfig(**FAST, stop_period_s=0.5), log=False)  # longer than a tick
+    for bad in (0.0, 0.001, math.inf):  # below the plant's 10 ms step, or never
+        with pytest.raises(ConfigError, match=r"stop_period_s: must be null or finite and >= plant.time_step"):
+            CoNavDiagramConfig(stop_period_s=bad)
+    for bad in (-0.1, None):
+        with pytest.raises(ConfigError, match=r"lidar_period_s: must be > 0"):
+            CoNavDiagramConfig(lidar_period_s=bad)
+    with pytest.raises(ConfigError, match=r"safety_stop: must be a SafetyStopConfig"):
+        CoNavDiagramConfig(safety_stop=None)
 
 
 def test_the_filter_gets_the_plants_base_lag_and_the_configured_contact_margin():

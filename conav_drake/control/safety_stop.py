@@ -2,7 +2,7 @@
 
 A two-state machine per episode, batched over B episodes with numpy:
 
-    MOVING  --(d_pr + lookahead_s * (growth rate of d_pr) > stop_distance_m, or no patient estimate)-->  STOPPED
+    MOVING  --(d_pr + lookahead_s * max(0, growth rate of d_pr) > stop_distance_m, or no estimate)-->  STOPPED
     STOPPED --(d_pr <= resume_distance_m for resume_ticks ticks in a row)-->  MOVING
 
 While STOPPED the base command is zero. resume_distance_m < stop_distance_m is the hysteresis:
@@ -15,7 +15,12 @@ ours, and configurable.
 checked every T seconds that needs a time constant tau to stand still travels about v (T + tau)
 past a plain threshold (measured in the Drake diagram, docs/diagram.md). The caller gives the rate
 at which d_pr grows (the handle's velocity along d_pr, with the patient assumed standing: a pause
-is exactly when the patient's estimate is late), and only a growing distance counts.
+is exactly when the patient's estimate is late), and only a growing distance counts. A look-ahead
+wider than the hysteresis band (lookahead_s x speed > stop - resume distance) can stop the base
+again at the first check after it resumes; at walking speed the diagram's 0.1 s and 0.05 m band
+do: the patient then catches up in short stop-and-go steps, which the measured runs include.
+`resume_ticks` counts the stop's checks: control ticks in the fast world, `stop_period_s` in
+the diagram.
 """
 
 import dataclasses
@@ -30,7 +35,7 @@ from conav_drake.platform import CONTACT_DISTANCE_M
 class SafetyStopConfig:
     stop_distance_m: float = CONTACT_DISTANCE_M
     resume_distance_m: float = 0.20
-    resume_ticks: int = 2  # ticks in contact before moving again
+    resume_ticks: int = 2  # checks in contact (ticks, or the diagram's stop_period_s) before moving again
     stop_when_patient_unknown: bool = True  # a NaN / inf distance (no estimate) stops the base
     lookahead_s: float = 0.0  # stop when d_pr + lookahead_s * its growth rate exceeds stop_distance_m
 
@@ -42,6 +47,8 @@ class SafetyStopConfig:
                 f"resume_distance_m: must be <= stop_distance_m ({self.stop_distance_m}), got {self.resume_distance_m}"
             )
         check_range("resume_ticks", self.resume_ticks, 1)
+        if isinstance(self.lookahead_s, bool):
+            raise ConfigError(f"lookahead_s: must be a number of seconds in [0, 1], got {self.lookahead_s!r}")
         check_range("lookahead_s", self.lookahead_s, 0.0, 1.0)
 
 
@@ -105,9 +112,12 @@ class SafetyStop:
             if growth_rates is None:
                 raise ValueError(f"growth_rates: needed with lookahead_s = {c.lookahead_s} (> 0)")
             rates = np.asarray(growth_rates, dtype=np.float64).reshape(-1)
-            if rates.shape != (batch,) or np.any(np.isnan(rates)):
-                raise ValueError(f"growth_rates: must be {batch} numbers (no NaN), got shape {rates.shape}")
-            reach = distances + c.lookahead_s * np.maximum(rates, 0.0)
+            if rates.shape != (batch,):
+                raise ValueError(f"growth_rates: must have shape ({batch},), got {rates.shape}")
+            known = np.isfinite(distances)  # without an estimate the rate means nothing
+            if np.any(np.isnan(rates[known])):
+                raise ValueError("growth_rates: must not be NaN where the distance is known")
+            reach = distances + c.lookahead_s * np.maximum(np.where(known, rates, 0.0), 0.0)
         unknown = ~np.isfinite(distances)
         lost = np.where(unknown, c.stop_when_patient_unknown, reach > c.stop_distance_m)
         close = np.isfinite(distances) & (distances <= c.resume_distance_m)

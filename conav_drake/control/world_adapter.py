@@ -133,10 +133,13 @@ class StopLayer:
         self.stopped_steps = 0
 
     def __call__(self, actions: np.ndarray) -> np.ndarray:
+        from conav_drake.world.world import limit_speed
+
         w = self.world
         offset = w.handle_position() - w.patient_position
         d_pr = np.linalg.norm(offset, axis=-1)
-        growth = np.einsum("bi,bi->b", offset, actions) / np.maximum(d_pr, 1e-9)
+        velocity = limit_speed(np.asarray(actions, dtype=float), w.config.robot.max_speed_mps)  # as the world takes it
+        growth = np.einsum("bi,bi->b", offset, velocity) / np.maximum(d_pr, 1e-9)
         decision = self.stop.step(d_pr, actions, growth)
         self.calls += len(d_pr)
         self.stopped_steps += int(decision.stopped.sum())

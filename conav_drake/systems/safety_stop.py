@@ -2,7 +2,8 @@
 
 Every period_s (the control tick, or a divisor of it to brake between ticks) it computes the
 estimated handle-to-patient distance d_pr from the robot's pose (the handle is fixed in {R}) and
-the patient estimate, and the rate at which the base's velocity makes it grow, advances the stop
+the patient estimate, and the rate at which the base (its velocity, or the command it is turning
+to) makes it grow, advances the stop
 state machine (stop beyond 0.25 m, or before it with the config's look-ahead; resume with
 hysteresis) and holds the gated command.
 
@@ -56,9 +57,10 @@ class SafetyStop(LeafSystem):
         return self._contact(context)[0]
 
     def _contact(self, context) -> tuple[float, float]:
-        """d_pr and how fast the base's velocity makes it grow with the patient standing (0 without
-        an estimate). The handle moves with the base's linear velocity (a turning base adds w x r; our
-        policies do not turn it)."""
+        """d_pr and how fast the base makes it grow with the patient standing: the larger of the rates
+        at the base's measured velocity and at the incoming command, which the measured velocity lags
+        by the base's time constant (0 without an estimate). The handle moves with the base's linear
+        velocity (a turning base adds w x r; our policies do not turn it)."""
         robot = self.get_input_port(1).Eval(context)
         yaw = float(self.get_input_port(2).Eval(context)[0])
         hands = self.get_input_port(3).Eval(context)[:2]
@@ -66,7 +68,10 @@ class SafetyStop(LeafSystem):
             return math.inf, 0.0
         offset = robot[:2] + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0] - hands
         distance = float(np.linalg.norm(offset))
-        return distance, float(offset @ robot[2:4]) / distance if distance > 0.0 else 0.0
+        if distance == 0.0:
+            return 0.0, 0.0
+        command = self.get_input_port(0).Eval(context)
+        return distance, max(float(offset @ robot[2:4]), float(offset @ command)) / distance
 
     @timed
     def _tick(self, context, state) -> None:

@@ -89,7 +89,11 @@ def test_lookahead_stops_early_only_while_the_distance_grows():
     assert not SafetyStop(SafetyStopConfig(stop_distance_m=0.20)).step([0.15], GO, [5.0]).stopped[0]
     with pytest.raises(ValueError, match="growth_rates: needed with lookahead_s"):
         SafetyStop(config).step([0.15], GO)
-    with pytest.raises(ValueError, match="growth_rates: must be 1 numbers"):
+    with pytest.raises(ValueError, match="growth_rates: must not be NaN where the distance is known"):
         SafetyStop(config).step([0.15], GO, [np.nan])
-    with pytest.raises(ConfigError, match="lookahead_s"):
-        SafetyStopConfig(lookahead_s=-0.1)
+    assert SafetyStop(config).step([np.nan], GO, [np.nan]).stopped[0]  # no estimate: the unknown-patient rule
+    with pytest.raises(ValueError, match=r"growth_rates: must have shape \(1,\)"):
+        SafetyStop(config).step([0.15], GO, [0.1, 0.2])
+    for bad in (-0.1, True):
+        with pytest.raises(ConfigError, match="lookahead_s"):
+            SafetyStopConfig(lookahead_s=bad)

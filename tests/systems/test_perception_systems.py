@@ -116,15 +116,17 @@ def test_ekf_estimate_is_carried_to_the_output_time(rear_detections, predict):
     np.testing.assert_array_equal(later[2:], at_scan[2:])
 
 
-def _pause_after_walking(detections, conservative):
-    """The estimate at a scan where legs that walked towards the robot for 1.5 s have stopped."""
+def _pause_after_walking(detections, conservative, towards=True):
+    """The estimate at a scan where legs that walked 0.42 m at 0.3 m/s have stopped: towards the
+    robot, ending 0.03 m behind the handle, or away from it, from the handle to 0.42 m behind it."""
     ekf = GaitEkf(period_s=0.1, predict_to_output_time=False, conservative_position=conservative)
     context = ekf.CreateDefaultContext()
     ekf.get_input_port(1).FixValue(context, np.zeros(6))  # the robot stands at the origin
-    walking = detections.reshape(-1, 3).copy()
-    walking[:, 0] += 0.45  # start 0.45 m farther back, then walk in at 0.3 m/s and stop
+    walking = detections.reshape(-1, 3).copy()  # the rear lidar's +x is the world's -x: away from the robot
+    step = -0.3 * 0.1 if towards else 0.3 * 0.1
+    walking[:, 0] += 0.45 if towards else 0.0
     for k in range(16):
-        walking[:, 0] -= 0.3 * 0.1 * (0 < k < 15)
+        walking[:, 0] += step * (0 < k < 15)
         ekf.get_input_port(0).FixValue(context, walking.ravel())
         ekf.ExecuteForcedEvents(context)
     return ekf.get_output_port(0).Eval(context).copy()
@@ -141,3 +143,6 @@ def test_ekf_conservative_position_is_the_farther_of_estimate_and_measurement(re
     stopped_at = hands - np.array([0.45 - 14 * 0.03, 0.0])  # the rear lidar's +x is the world's -x
     assert np.linalg.norm(careful[:2] - stopped_at) < 0.02
     np.testing.assert_array_equal(careful[2:], plain[2:])  # the gait velocity is the EKF's either way
+    # Walking back from the handle, the EKF overshoots away from the handle: its estimate is kept.
+    np.testing.assert_array_equal(_pause_after_walking(detections, True, towards=False),
+                                  _pause_after_walking(detections, False, towards=False))

@@ -75,13 +75,20 @@ def test_stop_state_machine_in_the_context():
 
 def test_stop_looks_ahead_along_the_base_velocity():
     system = SafetyStop(SafetyStopConfig(stop_distance_m=0.20, lookahead_s=0.1), period_s=0.05)
-    stopped = {}
-    for vx in (0.8, -0.8):  # the handle leaving the hands at 0.8 m/s, or coming back
+    def stops(velocity, command, yaw=0.0):
         context = system.CreateDefaultContext()
-        system.get_input_port(0).FixValue(context, [0.5, 0.0])
-        system.get_input_port(1).FixValue(context, [0.0, 0.0, vx, 0.0])
-        system.get_input_port(2).FixValue(context, [0.0])
-        system.get_input_port(3).FixValue(context, [HANDLE[0] - 0.15, HANDLE[1], 0.0, 0.0])  # hands 0.15 m behind
+        turn = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        handle = turn @ np.asarray(HANDLE[:2])
+        system.get_input_port(0).FixValue(context, turn @ np.asarray(command))
+        system.get_input_port(1).FixValue(context, [0.0, 0.0, *(turn @ np.asarray(velocity))])
+        system.get_input_port(2).FixValue(context, [yaw])
+        hands = handle - turn @ np.array([0.15, 0.0])  # 0.15 m behind the handle, in the base's frame
+        system.get_input_port(3).FixValue(context, [*hands, 0.0, 0.0])
         system.ExecuteForcedEvents(context)
-        stopped[vx] = bool(system.get_output_port(1).Eval(context)[0])
-    assert stopped == {0.8: True, -0.8: False}
+        return bool(system.get_output_port(1).Eval(context)[0])
+
+    # 0.15 m + 0.1 s x 0.8 m/s > 0.20 m: the handle leaving the hands stops the base, coming back does not.
+    assert stops([0.8, 0.0], [0.0, 0.0]) and not stops([-0.8, 0.0], [-0.8, 0.0])
+    assert stops([0.0, 0.0], [0.8, 0.0])  # a new command the base has not yet reached counts too
+    assert not stops([0.3, 0.0], [0.3, 0.0])  # 0.18 m: keep going
+    assert stops([0.8, 0.0], [0.0, 0.0], yaw=2.0) and not stops([-0.8, 0.0], [-0.8, 0.0], yaw=2.0)  # any heading
