@@ -70,3 +70,12 @@ def test_yaml_errors_name_the_file(tmp_path):
     path.write_text("inner: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_yaml(Outer, path)
+
+
+def test_the_cli_policy_help_names_every_policy():
+    from conav_drake.commands import POLICY_HELP
+    from conav_drake.policy.runner import SHIPPED_MODELS
+    from conav_drake.world.policies import SCRIPTED_POLICIES
+
+    listed = {name.strip(" ,") for part in POLICY_HELP.split("(")[1:] for name in part.split(")")[0].split(",")}
+    assert listed == set(SCRIPTED_POLICIES) | set(SHIPPED_MODELS)

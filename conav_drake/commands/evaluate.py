@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from conav_drake.commands import optional_yes
+from conav_drake.commands import POLICY_HELP, optional_yes
 from conav_drake.world.config import SCENARIO_HELP
 
 ENGINES = ("fast", "drake")
@@ -20,7 +20,7 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("evaluate", help="evaluate a policy over many episodes (paper Tables 1-2)")
     parser.add_argument("--engine", choices=ENGINES, default="fast", help="the fast batched world or the Drake diagram")
     parser.add_argument("--policy", required=True,
-                        help="a scripted policy (straight, orca, patient_follow, path_follow, guide, local_guide), a shipped model (v1, v2, dsrnn) or a .safetensors checkpoint")
+                        help=POLICY_HELP)
     parser.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int, default=None, help="number of moving humans (overrides the scenario)")
     parser.add_argument("--patient", choices=("paper", "coupled"), default=None, help="patient model (overrides the scenario)")

@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from conav_drake.commands import POLICY_HELP
 from conav_drake.world.config import SCENARIO_HELP
 
 
@@ -21,7 +22,7 @@ def add_parser(subparsers) -> None:
         ),
     )
     parser.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML (built-in defaults otherwise)")
-    parser.add_argument("--policy", help="straight, orca, v1, v2, dsrnn or a .safetensors checkpoint")
+    parser.add_argument("--policy", help=POLICY_HELP)
     parser.add_argument("--scenario", help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int)
     parser.add_argument("--seed", type=int, help="first episode's seed")
