@@ -370,7 +370,7 @@ def make_network_for(env, variant: str, network_overrides: dict | None = None) -
         "robot_node_size": int(spaces["robot_node"].shape[0]),
         "robot_temporal_edge_size": int(spaces["robot_temporal_edge"].shape[0]),
     }
-    if variant != "dsrnn":  # DS-RNN has no patient edge, and so no use for the offset
+    if NetworkConfig(variant=variant).uses_patient:  # DS-RNN has no patient edge, and so no use for the offset
         sizes["patient_offset"] = "patient_offset" in spaces.spaces
     if variant == "v2":
         if "lidar" not in spaces.spaces:
