@@ -52,6 +52,13 @@ class SafetyStopConfig:
         check_range("lookahead_s", self.lookahead_s, 0.0, 1.0)
 
 
+def growth_rates(offsets, velocities) -> np.ndarray:
+    """(B,) how fast |offset| grows (m/s) when its handle end moves at `velocities` (B, 2) and the
+    patient end stands: the velocity's component along offset = handle - hands (0 where offset is 0)."""
+    offsets, velocities = np.asarray(offsets, dtype=np.float64), np.asarray(velocities, dtype=np.float64)
+    return np.einsum("bi,bi->b", offsets, velocities) / np.maximum(np.linalg.norm(offsets, axis=-1), 1e-9)
+
+
 def stop_before_contact_loss() -> SafetyStopConfig:
     """The stop where an episode ends as a contact loss the moment d_pr exceeds 0.25 m (the fast
     world, and the diagram's EpisodeMonitor): at 0.20 m, the paper's 0.25 m rule with a 5 cm margin,

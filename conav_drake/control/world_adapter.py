@@ -22,7 +22,7 @@ import numpy as np
 
 from conav_drake.control.mpc import MpcConfig, MpcController
 from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
-from conav_drake.control.safety_stop import SafetyStop, SafetyStopConfig
+from conav_drake.control.safety_stop import SafetyStop, SafetyStopConfig, growth_rates
 from conav_drake.control.state import CoNavBatch, CoNavState
 from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 
@@ -139,8 +139,7 @@ class StopLayer:
         offset = w.handle_position() - w.patient_position
         d_pr = np.linalg.norm(offset, axis=-1)
         velocity = limit_speed(np.asarray(actions, dtype=float), w.config.robot.max_speed_mps)  # as the world takes it
-        growth = np.einsum("bi,bi->b", offset, velocity) / np.maximum(d_pr, 1e-9)
-        decision = self.stop.step(d_pr, actions, growth)
+        decision = self.stop.step(d_pr, actions, growth_rates(offset, velocity))
         self.calls += len(d_pr)
         self.stopped_steps += int(decision.stopped.sum())
         return decision.commands

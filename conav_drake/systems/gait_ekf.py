@@ -78,6 +78,7 @@ class GaitEkf(LeafSystem):
         self._predict = bool(predict_to_output_time)
         self._conservative = bool(conservative_position)
         self._handle = np.asarray(platform.HANDLE_IN_BASE[:2])  # in {R}, as the tracker's positions
+        self._reach = np.array([platform.PATIENT_REACH_M, 0.0])  # pelvis to hands, in {R}
         self.DeclareVectorInputPort("detections", 3 * max_legs)
         self.DeclareVectorInputPort("base_state", 6)
         # The tracker is a calculator; its memory (the EKF's state, covariance, time since the last
@@ -117,9 +118,9 @@ class GaitEkf(LeafSystem):
         estimate = tracker.step(slots[valid, :2], slots[valid, 2], self._period, odometry)
         track.set_value(_track_vector(tracker))
         if estimate.has_patient:
-            hands_in_robot = estimate.position + np.array([platform.PATIENT_REACH_M, 0.0])
+            hands_in_robot = estimate.position + self._reach
             if self._conservative and len(estimate.legs_used) == 2:
-                measured = estimate.legs_used.mean(axis=0) + np.array([platform.PATIENT_REACH_M, 0.0])
+                measured = estimate.legs_used.mean(axis=0) + self._reach
                 if np.linalg.norm(measured - self._handle) > np.linalg.norm(hands_in_robot - self._handle):
                     hands_in_robot = measured
             hands = pose[:2] + rotate(np.array([pose[2]]), hands_in_robot)[0]

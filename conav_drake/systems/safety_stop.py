@@ -3,9 +3,8 @@
 Every period_s (the control tick, or a divisor of it to brake between ticks) it computes the
 estimated handle-to-patient distance d_pr from the robot's pose (the handle is fixed in {R}) and
 the patient estimate, and the rate at which the base (its velocity, or the command it is turning
-to) makes it grow, advances the stop
-state machine (stop beyond 0.25 m, or before it with the config's look-ahead; resume with
-hysteresis) and holds the gated command.
+to) makes it grow, advances the stop state machine (stop beyond 0.25 m, or before it with the
+config's look-ahead; resume with hysteresis) and holds the gated command.
 
 Ports
 - input  `velocity_command` (2,)
@@ -25,7 +24,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from conav_drake.control.safety_stop import SafetyStop as StopLogic
-from conav_drake.control.safety_stop import SafetyStopConfig
+from conav_drake.control.safety_stop import SafetyStopConfig, growth_rates
 from conav_drake.platform import HANDLE_IN_BASE
 from conav_drake.systems.timing import timed
 from conav_drake.world.world import rotate
@@ -67,11 +66,9 @@ class SafetyStop(LeafSystem):
         if not np.all(np.isfinite(hands)):
             return math.inf, 0.0
         offset = robot[:2] + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0] - hands
-        distance = float(np.linalg.norm(offset))
-        if distance == 0.0:
-            return 0.0, 0.0
         command = self.get_input_port(0).Eval(context)
-        return distance, max(float(offset @ robot[2:4]), float(offset @ command)) / distance
+        rates = growth_rates(np.stack([offset, offset]), np.stack([robot[2:4], command]))
+        return float(np.linalg.norm(offset)), float(rates.max())
 
     @timed
     def _tick(self, context, state) -> None:
