@@ -86,6 +86,7 @@ import osqp
 import scipy.sparse as sparse
 
 from conav_drake.config import ConfigError, check_positive, check_range
+from conav_drake.control.feasibility_2d import rows_feasible
 from conav_drake.control.geometry import regular_polygon_normals
 from conav_drake.control.state import CoNavBatch, CoNavState, check_velocity
 from conav_drake.platform import CONTACT_DISTANCE_M
@@ -369,12 +370,12 @@ def _closest_point(x: float, y: float, x0: float, y0: float, x1: float, y1: floa
     return x0 + t * dx, y0 + t * dy
 
 
-def _turned(base: np.ndarray, y: float, x: float) -> list:
-    """[x's, y's] of the vectors `base` turned by arctan2(y, x) with regular_polygon_normals' arithmetic
-    (numpy's arctan2, a 2x2 matmul), so the rows are bit for bit the ones numpy gave."""
-    angle = np.arctan2(y, x)
-    c, s = math.cos(angle), math.sin(angle)
-    return (base @ np.array([[c, s], [-s, c]])).T.tolist()
+def _turned(base: list, y: float, x: float) -> tuple[list, list]:
+    """([x's], [y's]) of the vectors `base` ((x, y) pairs) turned by the angle of (x, y); (0, 0) turns
+    by 0, as arctan2 does. The unit vector of (x, y) gives the rotation without trigonometry."""
+    r = math.hypot(x, y)
+    c, s = (x / r, y / r) if r > 0.0 else (1.0, 0.0)
+    return [bx * c - by * s for bx, by in base], [bx * s + by * c for bx, by in base]
 
 
 def _violation(ax: list, ay: list, b: list, u0: float, u1: float) -> float:
@@ -409,8 +410,8 @@ class SafetyFilter:
         self._speed_start = self._num_collision + self._num_contact  # rows before it can be screened
         # The rows a = -normal of both polygons with a vertex at angle 0; each tick turns them
         # towards its vertex direction (negating before or after turning gives the same bits).
-        self._contact_base = -regular_polygon_normals(c.contact_polygon_sides, 0.0)
-        self._speed_base = -regular_polygon_normals(c.speed_polygon_sides, 0.0)
+        self._contact_base = (-regular_polygon_normals(c.contact_polygon_sides, 0.0)).tolist()
+        self._speed_base = (-regular_polygon_normals(c.speed_polygon_sides, 0.0)).tolist()
         self._slots = [self._setup() for _ in range(batch_size)]
 
     # --- problem structure ---------------------------------------------------------------------
@@ -597,13 +598,19 @@ class SafetyFilter:
         # Rows no u inside the speed disc can violate (b <= -cap |a|, and |a| = 1 for every used
         # row; the speed polygon lies in that disc) are dropped from OSQP's copy: exact, and fewer
         # near-redundant rows let ADMM converge in fewer iterations. (The checks use the full rows.)
-        slot.lower[:screenable] = [bj if bj > -cap else -_INF for bj in b[:screenable]]
-        slot.lower[screenable:m] = b[screenable]
+        kept = [j for j in range(screenable) if b[j] > -cap]
+        slot.lower[:screenable] = -_INF
+        slot.lower[kept] = [b[j] for j in kept]
+        slot.lower[screenable:m] = b[screenable:]
 
-        # Stage 1: the hard rows alone. Feasible ticks end here, exactly on the hard optimum.
-        u, status_val, status, solve_time, iterations = self._solve(
-            slot.hard, slot.hard_q, slot.hard_lower, slot.hard_Ax
-        )
+        # Stage 1: the hard rows alone, unless they provably cannot hold within the tolerance that
+        # "optimal" allows (then OSQP would only spend its iterations certifying that). Feasible
+        # ticks end here, exactly on the hard optimum.
+        u, status_val, status, solve_time, iterations = None, None, "skipped", 0.0, 0
+        if self._hard_rows_feasible(ax, ay, b, kept, cap, ux, uy):
+            u, status_val, status, solve_time, iterations = self._solve(
+                slot.hard, slot.hard_q, slot.hard_lower, slot.hard_Ax
+            )
         if status_val == _SOLVED and math.isfinite(u[0]) and math.isfinite(u[1]):
             violation = slot.violation(u)
             if violation > c.feasibility_tolerance:
@@ -614,9 +621,10 @@ class SafetyFilter:
                 violation = slot.violation(u) if status_val == _SOLVED else math.inf
             if violation <= c.feasibility_tolerance:
                 return self._result(u, u_policy, "optimal", violation, cap, status, iterations, solve_time)
-        # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
-        # infeasibility certificate); the next tick starts that problem afresh instead.
-        slot.hard.warm_start(x=np.zeros(2), y=np.zeros(m))
+        if status_val is not None:
+            # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
+            # infeasibility certificate); the next tick starts that problem afresh instead.
+            slot.hard.warm_start(x=np.zeros(2), y=np.zeros(m))
         # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
         x, status_val, status, soft_time, soft_iterations = self._solve(
             slot.soft, slot.q, slot.lower, slot.Ax
@@ -638,6 +646,21 @@ class SafetyFilter:
             if reach > limit:
                 u = u * (limit / reach)
         return self._result(u, u_policy, outcome, slot.violation(u), cap, status, iterations, solve_time)
+
+    def _hard_rows_feasible(self, ax, ay, b, kept, cap, ux, uy) -> bool:
+        """Whether some u misses no hard row by more than feasibility_tolerance (exact, in 2-D).
+
+        The screened-out rows cannot be violated inside the speed polygon, so the speed rows and
+        the kept ones decide. The search starts at the speed polygon's vertex along u_policy,
+        which no speed row cuts off (feasibility_2d.rows_feasible).
+        """
+        tolerance = self.config.feasibility_tolerance
+        rows = range(self._speed_start, self._num_rows)
+        r = math.hypot(ux, uy)
+        c, s = (ux / r, uy / r) if r > 0.0 else (1.0, 0.0)  # the speed polygon's vertex direction (_turned)
+        return rows_feasible([ax[j] for j in itertools.chain(rows, kept)], [ay[j] for j in itertools.chain(rows, kept)],
+                             [b[j] - tolerance for j in itertools.chain(rows, kept)], (cap * c, cap * s),
+                             self.config.speed_polygon_sides, (c, s))
 
     def _solve(self, problem, q, l, Ax):
         """update + solve; a second pass to refine_eps when polishing missed the active set.
