@@ -217,6 +217,9 @@ class SafetyFilterConfig:
     on_infeasible: Literal["relax", "brake"] = "relax"
     feasibility_tolerance: float = 1e-4  # hard-row violation above this means "infeasible"
     refine_eps: float | None = 1e-5  # second-pass OSQP tolerance when polishing fails (None: no second pass)
+    # The same for the soft problem: its answer is a fallback, and a tight second pass there was
+    # most of the filter's p99 (docs/control.md, session 8).
+    relaxed_refine_eps: float | None = 3e-4
     intervention_tolerance_mps: float = 1e-6
     osqp: OsqpSettings = dataclasses.field(default_factory=OsqpSettings)
 
@@ -251,8 +254,9 @@ class SafetyFilterConfig:
         check_positive("contact_slack_weight", self.contact_slack_weight)
         check_positive("slack_quadratic_weight", self.slack_quadratic_weight)
         check_positive("feasibility_tolerance", self.feasibility_tolerance)
-        if self.refine_eps is not None:
-            check_positive("refine_eps", self.refine_eps)
+        for name in ("refine_eps", "relaxed_refine_eps"):
+            if getattr(self, name) is not None:
+                check_positive(name, getattr(self, name))
         check_range("intervention_tolerance_mps", self.intervention_tolerance_mps, 0.0)
         for i, limit in enumerate(self.speed_limits):
             if not isinstance(limit, SpeedLimit):
@@ -412,37 +416,42 @@ class SafetyFilter:
         # towards its vertex direction (negating before or after turning gives the same bits).
         self._contact_base = (-regular_polygon_normals(c.contact_polygon_sides, 0.0)).tolist()
         self._speed_base = (-regular_polygon_normals(c.speed_polygon_sides, 0.0)).tolist()
-        self._slots = [self._setup() for _ in range(batch_size)]
+        self._slots = [self._setup() for _ in range(batch_size)]  # per episode: its tiers
 
     # --- problem structure ---------------------------------------------------------------------
-    def _setup(self) -> _Slot:
-        """One episode's OSQP pair with fixed sparsity and placeholder values, set up once."""
+    def _setup(self) -> list[_Tier]:
+        """One episode's OSQP pairs, one per size in _TIER_ROWS (fixed sparsity, placeholder values)."""
+        full = self._speed_start  # collision + contact rows
+        return [self._setup_tier(rows) for rows in sorted({min(rows, full) for rows in _TIER_ROWS} | {full})]
+
+    def _setup_tier(self, capacity: int) -> _Tier:
+        """The hard and soft OSQP problems with room for `capacity` collision and contact rows.
+
+        Rows: [kept collision and contact rows (capacity, unused ones get l = -inf), speed (K_s)];
+        the soft problem adds [slack >= 0 (capacity + 1)]. Columns: u_x and u_y touch every row;
+        the soft problem gives each of the first `capacity` rows its own slack (the coefficient is
+        1 in a collision row, 0 in a contact row, whose own slack then stays 0) and one slack
+        shared by the contact rows (coefficient 1 in each contact row, 0 elsewhere). Which rows are
+        collision rows changes from tick to tick, so the slack coefficients are values, not
+        structure.
+        """
         c = self.config
-        nc, kc, m = self._num_collision, self._num_contact, self._num_rows
-        ns = nc + 1  # one slack per collision row, one for all contact rows
+        n, m = capacity, capacity + c.speed_polygon_sides
         # The soft problem. Exact (L1) penalty on the slacks plus a small quadratic term: the weights
         # rank collisions above contact, and P stays well conditioned for ADMM (a huge quadratic
         # weight made OSQP need thousands of iterations).
-        P = sparse.diags(np.concatenate([[2.0, 2.0], np.full(ns, 2.0 * c.slack_quadratic_weight)]), format="csc")
-        # Rows: [constraints (m): collision, contact, speed] + [slack >= 0 (ns)]. Columns: u_x and
-        # u_y touch every constraint row; slack i touches collision row i and its bound row; the
-        # contact slack touches every contact row and its bound row. Speed rows have no slack.
+        P = sparse.diags(np.concatenate([[2.0, 2.0], np.full(n + 1, 2.0 * c.slack_quadratic_weight)]), format="csc")
         rows = np.arange(m)
         indices = [rows, rows]
-        indices += [np.array([i, m + i]) for i in range(nc)]
-        indices += [np.concatenate([nc + np.arange(kc), [m + nc]])]
+        indices += [np.array([i, m + i]) for i in range(n)]
+        indices += [np.concatenate([np.arange(n), [m + n]])]
         indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])])
-        placeholder = np.ones(indptr[-1])
-        A = sparse.csc_matrix((placeholder, np.concatenate(indices), indptr), shape=(m + ns, 2 + ns))
-        q = np.concatenate([[0.0, 0.0], np.full(nc, c.collision_slack_weight), [c.contact_slack_weight]])
-        lower = np.concatenate([np.full(m, -_INF), np.zeros(ns)])
-        upper = np.full(m + ns, _INF)
-        # The values of A in CSC order: [u_x column, u_y column, slack ones]; the hard problem's
-        # A values are the first 2m of them. The hard problem's q, l and A values are views of
-        # the soft problem's, so one tick writes each number once.
-        Ax = placeholder.copy()
+        Ax = np.ones(indptr[-1])  # placeholders, and the slacks' bound rows' ones
+        A = sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr), shape=(m + n + 1, 2 + n + 1))
+        q = np.concatenate([[0.0, 0.0], np.full(n, c.collision_slack_weight), [c.contact_slack_weight]])
+        lower = np.concatenate([np.full(m, -_INF), np.zeros(n + 1)])
         soft, hard = osqp.OSQP(), osqp.OSQP()
-        soft.setup(P, q, A, lower, upper, verbose=False, **dataclasses.asdict(c.osqp))
+        soft.setup(P, q, A, lower, np.full(m + n + 1, _INF), verbose=False, **dataclasses.asdict(c.osqp))
         # The hard rows alone, without slacks (same row order), solved first. Solving the soft
         # problem alone is not enough: a sliver between near-opposite rows can need multipliers
         # above the slack weights, and the soft optimum then gives up a constraint that could be
@@ -450,8 +459,7 @@ class SafetyFilter:
         hard_A = sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2))
         hard.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
                    np.full(m, _INF), verbose=False, **dataclasses.asdict(c.osqp))
-        return _Slot(q=q, lower=lower, Ax=Ax, b=np.full(m, -_INF), soft=soft, hard=hard,
-                     speed_sides=c.speed_polygon_sides)
+        return _Tier(capacity=n, q=q, lower=lower, Ax=Ax, soft=soft, hard=hard)
 
     def _collision_rows(self, ax, ay, b, count, x, y, radius, discs) -> float:
         """Appends `count` rows (a u >= b) for the nearest `discs`; returns the nearest gap (inf if none).
@@ -581,8 +589,8 @@ class SafetyFilter:
         return [self._filter_slot(slot, episode, u_policy)
                 for slot, episode, u_policy in zip(self._slots, _Episode.of_batch(batch), u_policies)]
 
-    def _filter_slot(self, slot: _Slot, episode: _Episode, u_policy: np.ndarray) -> FilterResult:
-        """One tick on one episode slot's OSQP pair: pass, hard stage, soft stage (module docstring)."""
+    def _filter_slot(self, tiers: list[_Tier], episode: _Episode, u_policy: np.ndarray) -> FilterResult:
+        """One tick on one episode slot's OSQP pairs: pass, hard stage, soft stage (module docstring)."""
         c = self.config
         ux, uy = u_policy.tolist()
         ax, ay, b, cap = self._rows(episode, ux, uy)
@@ -590,18 +598,15 @@ class SafetyFilter:
         # cos(pi/K_s) (|u| - cap): no pass then, and no need to scan the rows.
         if math.sqrt(ux * ux + uy * uy) <= cap + 1e-8 and _violation(ax, ay, b, ux, uy) <= _PASS_TOLERANCE:
             return FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, cap, "not run", 0, 0.0)
-        m, screenable = self._num_rows, self._speed_start
-        slot.q[0], slot.q[1] = -2.0 * ux, -2.0 * uy
-        slot.Ax[:m] = ax
-        slot.Ax[m: 2 * m] = ay
-        slot.b[:] = b
         # Rows no u inside the speed disc can violate (b <= -cap |a|, and |a| = 1 for every used
-        # row; the speed polygon lies in that disc) are dropped from OSQP's copy: exact, and fewer
-        # near-redundant rows let ADMM converge in fewer iterations. (The checks use the full rows.)
+        # row; the speed polygon lies in that disc) are left out of OSQP's problem: exact, and the
+        # smallest problem that holds the rest (_TIER_ROWS) needs fewer and cheaper ADMM
+        # iterations. The checks use the full rows.
+        screenable = self._speed_start
         kept = [j for j in range(screenable) if b[j] > -cap]
-        slot.lower[:screenable] = -_INF
-        slot.lower[kept] = [b[j] for j in kept]
-        slot.lower[screenable:m] = b[screenable:]
+        tier = next(tier for tier in tiers if tier.capacity >= len(kept))
+        tier.load(ux, uy, [ax[j] for j in kept], [ay[j] for j in kept], [b[j] for j in kept],
+                  sum(j < self._num_collision for j in kept), ax[screenable:], ay[screenable:], b[screenable])
 
         # Stage 1: the hard rows alone, unless they provably cannot hold within the tolerance that
         # "optimal" allows (then OSQP would only spend its iterations certifying that). Feasible
@@ -609,43 +614,44 @@ class SafetyFilter:
         u, status_val, status, solve_time, iterations = None, None, "skipped", 0.0, 0
         if self._hard_rows_feasible(ax, ay, b, kept, cap, ux, uy):
             u, status_val, status, solve_time, iterations = self._solve(
-                slot.hard, slot.hard_q, slot.hard_lower, slot.hard_Ax
+                tier.hard, tier.hard_q, tier.hard_lower, tier.hard_Ax, c.refine_eps
             )
         if status_val == _SOLVED and math.isfinite(u[0]) and math.isfinite(u[1]):
-            violation = slot.violation(u)
+            violation = _violation(ax, ay, b, *u.tolist())
             if violation > c.feasibility_tolerance:
                 # A barely feasible problem: polishing can report success on an active set that
                 # misses a row by more than the tolerance; ADMM to refine_eps settles it.
                 u, status_val, status, solve_time, iterations = self._refine(
-                    slot.hard, solve_time, iterations, u, status_val, status)
-                violation = slot.violation(u) if status_val == _SOLVED else math.inf
+                    tier.hard, c.refine_eps, solve_time, iterations, u, status_val, status)
+                violation = _violation(ax, ay, b, *u.tolist()) if status_val == _SOLVED else math.inf
             if violation <= c.feasibility_tolerance:
                 return self._result(u, u_policy, "optimal", violation, cap, status, iterations, solve_time)
         if status_val is not None:
             # An infeasible (or failed) solve leaves ADMM iterates that grow without bound (the
             # infeasibility certificate); the next tick starts that problem afresh instead.
-            slot.hard.warm_start(x=np.zeros(2), y=np.zeros(m))
+            tier.hard.warm_start(x=np.zeros(2), y=np.zeros(len(tier.hard_lower)))
         # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
-        x, status_val, status, soft_time, soft_iterations = self._solve(
-            slot.soft, slot.q, slot.lower, slot.Ax
-        )
+        x, status_val, status, soft_time, soft_iterations = self._solve(tier.soft, tier.q, tier.lower, tier.Ax,
+                                                                        c.relaxed_refine_eps)
         solve_time += soft_time
         iterations += soft_iterations
         u = x[:2].copy()
         solved = status_val == _SOLVED and math.isfinite(u[0]) and math.isfinite(u[1])
         outcome = "relaxed" if solved and c.on_infeasible == "relax" else "brake"
         if not solved:
-            slot.soft.warm_start(x=np.zeros(len(slot.q)), y=np.zeros(len(slot.lower)))
+            tier.soft.warm_start(x=np.zeros(len(tier.q)), y=np.zeros(len(tier.lower)))
         if outcome == "brake":
             u = np.zeros(2)
         else:
             # The speed rows are hard, but OSQP meets them only to its tolerance: scale u back
             # into the speed polygon (it contains 0, so the scaled command is inside).
-            reach = -float((u @ slot.speed_a_t).min())
+            u0, u1 = u.tolist()
+            reach = max([-(x * u0 + y * u1) for x, y in zip(ax[screenable:], ay[screenable:])])
             limit = -b[screenable]
             if reach > limit:
                 u = u * (limit / reach)
-        return self._result(u, u_policy, outcome, slot.violation(u), cap, status, iterations, solve_time)
+        return self._result(u, u_policy, outcome, _violation(ax, ay, b, *u.tolist()), cap, status, iterations,
+                            solve_time)
 
     def _hard_rows_feasible(self, ax, ay, b, kept, cap, ux, uy) -> bool:
         """Whether some u misses no hard row by more than feasibility_tolerance (exact, in 2-D).
@@ -662,8 +668,8 @@ class SafetyFilter:
                              [b[j] - tolerance for j in itertools.chain(rows, kept)], (cap * c, cap * s),
                              self.config.speed_polygon_sides, (c, s))
 
-    def _solve(self, problem, q, l, Ax):
-        """update + solve; a second pass to refine_eps when polishing missed the active set.
+    def _solve(self, problem, q, l, Ax, refine_eps: float | None):
+        """update + solve; a second pass to `refine_eps` (None: none) when polishing missed the active set.
 
         Returns (x, status value, status string, OSQP's time, iterations). Each tick goes to the
         extension's solver object under osqp.OSQP's Python wrapper (`OSQP._solver`): the wrapper
@@ -681,13 +687,12 @@ class SafetyFilter:
         solve_time = info.update_time + info.solve_time + info.polish_time
         iterations = info.iter
         if status_val == _SOLVED and info.status_polish != 1:
-            return self._refine(problem, solve_time, iterations, solver.solution.x, status_val, info.status)
+            return self._refine(problem, refine_eps, solve_time, iterations, solver.solution.x, status_val, info.status)
         return solver.solution.x, status_val, info.status, solve_time, iterations  # x: a fresh copy
 
-    def _refine(self, problem, solve_time, iterations, x, status_val, status):
-        """The same problem (its data already in place) again to refine_eps: the second pass of
-        `_solve`; returns its answer in `_solve`'s form, or the given one when refine_eps is None."""
-        eps = self.config.refine_eps
+    def _refine(self, problem, eps, solve_time, iterations, x, status_val, status):
+        """The same problem (its data already in place) again to tolerance `eps`: the second pass of
+        `_solve`; returns its answer in `_solve`'s form, or the given one when eps is None."""
         if eps is None:
             return x, status_val, status, solve_time, iterations
         solver = problem._solver
@@ -707,26 +712,43 @@ class SafetyFilter:
                             solve_time)
 
 
-@dataclasses.dataclass
-class _Slot:
-    """One episode's OSQP problems and the buffers their in-place updates read."""
+# Sizes of the OSQP pairs each episode slot holds, in collision and contact rows kept after
+# screening (plus one with room for all of them): a typical tick keeps about 8 of the 40 default
+# rows, and ADMM's time per iteration grows with the rows (bench/control.py).
+_TIER_ROWS = (4, 8, 12, 16, 24)
 
+
+@dataclasses.dataclass
+class _Tier:
+    """One size of an episode slot's OSQP pair and the buffers their in-place updates read."""
+
+    capacity: int  # collision and contact rows it holds; the speed rows follow them
     q: np.ndarray
     lower: np.ndarray
-    Ax: np.ndarray
-    b: np.ndarray  # this tick's hard rows' b, unscreened (the checks use it)
+    Ax: np.ndarray  # the soft problem's A values in CSC order; the hard problem's are the first 2m
     soft: osqp.OSQP
     hard: osqp.OSQP
-    speed_sides: dataclasses.InitVar[int]
 
-    def __post_init__(self, speed_sides: int) -> None:
-        m = len(self.b)
-        # Views: the hard problem's share of the soft problem's buffers, its rows' a as (2, m), and
-        # the speed rows' part of that.
+    def __post_init__(self) -> None:
+        n = self.capacity
+        self.rows = len(self.lower) - (n + 1)  # n + the speed rows
+        m = self.rows
+        # Views: the hard problem's share of the soft problem's buffers, and the slack coefficients.
         self.hard_q, self.hard_lower, self.hard_Ax = self.q[:2], self.lower[:m], self.Ax[: 2 * m]
-        self.a_t = self.hard_Ax.reshape(2, m)
-        self.speed_a_t = self.a_t[:, m - speed_sides:]
+        self.own_slack = self.Ax[2 * m: 2 * m + 2 * n: 2]  # each row's own slack, in its row
+        self.contact_slack = self.Ax[2 * m + 2 * n: 2 * m + 3 * n]  # the shared slack, in rows 0..n-1
 
-    def violation(self, u: np.ndarray) -> float:
-        """LinearConstraints.violation of u on this tick's rows, with the same arithmetic."""
-        return max(0.0, float((self.b - u @ self.a_t).max()))
+    def load(self, ux, uy, ax, ay, b, num_collision, speed_ax, speed_ay, speed_b) -> None:
+        """This tick's q, rows and slack coefficients: `ax, ay, b` the kept rows (collision rows
+        first, `num_collision` of them), then the speed rows (all with b = speed_b)."""
+        n, m, used = self.capacity, self.rows, len(b)
+        self.q[0], self.q[1] = -2.0 * ux, -2.0 * uy
+        pad = [0.0] * (n - used)
+        self.Ax[:m] = ax + pad + speed_ax
+        self.Ax[m: 2 * m] = ay + pad + speed_ay
+        self.lower[:n] = b + [-_INF] * (n - used)
+        self.lower[n:m] = speed_b
+        self.own_slack[:] = 0.0
+        self.own_slack[:num_collision] = 1.0
+        self.contact_slack[:] = 0.0
+        self.contact_slack[num_collision:used] = 1.0
