@@ -292,9 +292,17 @@ class RewardConfig:
     discomfort_factor: float = 2.5  # DS-RNN: factor 10 x dt 0.25
     success_reward: float = 10.0
     progress_factor: float = 2.0
+    # Not in the paper (factor 0: Eq. 5 / 6 as printed). A step that ends no episode and leaves the
+    # handle more than contact_strain_distance_m from the hands costs contact_strain_factor per
+    # metre beyond it: a dense signal ahead of the -20 for contact loss, so that a policy keeps
+    # slack for a patient who pauses (docs/policy.md, session 8).
+    contact_strain_factor: float = 0.0
+    contact_strain_distance_m: float = 0.10
 
     def __post_init__(self) -> None:
         check_positive("contact_distance_m", self.contact_distance_m)
+        check_range("contact_strain_factor", self.contact_strain_factor, 0.0, 100.0)
+        check_range("contact_strain_distance_m", self.contact_strain_distance_m, 0.0, self.contact_distance_m)
         check_range("static_distance_m", self.static_distance_m, 0.0, 5.0)
         check_range("discomfort_distance_m", self.discomfort_distance_m, 0.0, 5.0)
 

@@ -37,8 +37,9 @@ def paper_reward(
     d_goal_previous: np.ndarray,
     goal_tolerance_m: float,
 ) -> np.ndarray:
-    """Eq. 6 (Eq. 5 when d_o is inf) for each episode (B,)."""
-    return np.select(
+    """Eq. 6 (Eq. 5 when d_o is inf) for each episode (B,), plus the contact strain term when
+    config.contact_strain_factor > 0 (not the paper's; RewardConfig)."""
+    reward = np.select(
         [
             d_min < 0.0,
             d_pr > config.contact_distance_m,
@@ -55,6 +56,11 @@ def paper_reward(
         ],
         default=config.progress_factor * (d_goal_previous - d_goal),
     )
+    if config.contact_strain_factor > 0.0:
+        ends = (d_min < 0.0) | (d_pr > config.contact_distance_m) | (d_o < config.static_distance_m) | (d_goal < goal_tolerance_m)
+        strain = np.maximum(d_pr - config.contact_strain_distance_m, 0.0)
+        reward = reward - np.where(ends, 0.0, config.contact_strain_factor * strain)
+    return reward
 
 
 def episode_outcome(

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from conav_drake.config import ConfigError
 from conav_drake.world.config import RewardConfig
 from conav_drake.world.reward import OUTCOME_NAMES, episode_outcome, paper_reward
 
@@ -29,6 +30,26 @@ def _reward(d_min, d_pr=0.1, d_o=INF, d_goal=3.0, previous=3.5):
 )
 def test_reward_branches(kwargs, expected):
     assert _reward(**kwargs) == pytest.approx(expected)
+
+
+def test_contact_strain_costs_running_steps_beyond_its_distance_only():
+    strained = RewardConfig(contact_strain_factor=5.0, contact_strain_distance_m=0.10)
+
+    def reward(config, d_min=1.0, d_pr=0.1, d_goal=3.0):
+        return float(paper_reward(config, np.array([d_min]), np.array([d_pr]), np.array([INF]), np.array([d_goal]),
+                                  np.array([3.5]), 0.25)[0])
+
+    assert reward(strained, d_pr=0.18) == pytest.approx(2 * 0.5 - 5.0 * 0.08)  # progress less the strain
+    assert reward(strained, d_min=0.1, d_pr=0.2) == pytest.approx(2.5 * (0.1 - 0.25) - 5.0 * 0.1)
+    assert reward(strained, d_pr=0.10) == reward(R, d_pr=0.10) == 1.0  # within the distance: the paper's
+    # Terminal steps keep the paper's values.
+    assert reward(strained, d_pr=0.26) == -20.0
+    assert reward(strained, d_min=-0.1, d_pr=0.2) == -20.0
+    assert reward(strained, d_pr=0.2, d_goal=0.1) == 10.0
+    with pytest.raises(ConfigError, match="contact_strain_distance_m"):
+        RewardConfig(contact_strain_distance_m=0.3)
+    with pytest.raises(ConfigError, match="contact_strain_factor"):
+        RewardConfig(contact_strain_factor=-1.0)
 
 
 def test_eq5_is_eq6_without_static_obstacles():
