@@ -47,22 +47,30 @@ handle moves with the base's translation):
 Each tick is solved in two stages, both OSQP problems set up once:
 1. The hard problem (the rows above without slacks). If OSQP solves it, that is the answer: the
    hard optimum, with polishing (bench/control.py measures the error against an exact
-   enumeration solver).
-2. Only when OSQP reports the hard problem infeasible (or fails on it): the soft problem. Only the
+   enumeration solver). Skipped when an exact 2-D test (feasibility_2d.rows_feasible, Seidel's
+   incremental LP, a few microseconds) proves that no u misses the hard rows by at most
+   feasibility_tolerance: no answer of OSQP's could then count as optimal, and certifying
+   infeasibility took ADMM about a hundred iterations.
+2. Only when the hard problem is infeasible (or OSQP fails on it): the soft problem. Only the
    speed rows are hard there, so u = 0 with large enough slacks is always feasible and the QP
    always has a solution. The slack penalty is linear (exact) plus a small quadratic; collisions
    weigh more than contact, so when both cannot hold, contact gives way first. The soft
    problem alone is not enough: where the feasible set is a sliver between near-opposite rows,
    the multipliers exceed any moderate slack weight and the soft optimum gives up a constraint
    that could be kept (2 of 10,000 benchmark ticks), while huge weights make ADMM crawl.
-Eight-sided polygons, eps 3e-3 with polishing (and a second pass to refine_eps when polishing
-misses the active set) and no Ruiz scaling came out of measurements (docs/control.md).
+Eight-sided polygons, eps 3e-3 with polishing (and a second pass to refine_eps, or to the looser
+relaxed_refine_eps for the soft problem, when polishing misses the active set) and no Ruiz
+scaling came out of measurements (docs/control.md).
 
-Both problems have fixed sparsity (fixed numbers of human, obstacle, contact and speed rows;
-unused rows get l = -inf) and every tick is an in-place update of q, l and the matrix
-values, warm-started from the previous tick's solution. The rows are built per tick in plain
-Python floats, not numpy: a tick has a few dozen 2-D rows, and numpy's ~1 us per call, paid on
-each small array operation, cost several times the solve (bench/control.py times the whole call).
+Rows that no u inside the speed disc can violate are left out of OSQP's problems (exact). A
+typical tick keeps about 8 of the 40 collision and contact rows, and ADMM's time per iteration
+grows with the rows, so each episode slot holds OSQP pairs in a few sizes (_TIER_ROWS) and a
+tick uses the smallest that holds its kept rows. Each has fixed sparsity (unused rows get
+l = -inf; which rows carry a collision slack is a coefficient, not structure), and every tick
+is an in-place update of q, l and the matrix values, warm-started from that pair's previous
+solution. The rows are built per tick in plain Python floats, not numpy: a tick has a few dozen
+2-D rows, and numpy's ~1 us per call, paid on each small array operation, cost several times the
+solve (bench/control.py times the whole call).
 
 Outcomes: "pass" (u_policy already satisfies every hard row: returned unchanged, no solve),
 "optimal" (solved, hard rows satisfied within feasibility_tolerance), "relaxed" (solved, but the
@@ -74,6 +82,7 @@ never raises on the numbers it is given; invalid inputs (NaN, wrong shapes) are 
 
 from __future__ import annotations
 
+import bisect
 import ctypes
 import dataclasses
 import itertools
@@ -388,7 +397,7 @@ def _violation(ax: list, ay: list, b: list, u0: float, u1: float) -> float:
 
 
 class SafetyFilter:
-    """The two OSQP problems (hard, soft) for each of `batch_size` episodes, set up once.
+    """The OSQP problem pairs (hard, soft; one pair per size) for each of `batch_size` episodes, set up once.
 
     `filter(state, u_policy)` filters one tick (episode slot 0); `filter_batch(batch, u_policies)`
     filters B ticks at once: each episode's rows are built, then its OSQP pair is updated and
@@ -416,13 +425,19 @@ class SafetyFilter:
         # towards its vertex direction (negating before or after turning gives the same bits).
         self._contact_base = (-regular_polygon_normals(c.contact_polygon_sides, 0.0)).tolist()
         self._speed_base = (-regular_polygon_normals(c.speed_polygon_sides, 0.0)).tolist()
-        self._slots = [self._setup() for _ in range(batch_size)]  # per episode: its tiers
+        full = self._speed_start  # collision + contact rows
+        self._tier_rows = sorted({min(rows, full) for rows in _TIER_ROWS} | {full})
+        # Per episode slot, its OSQP pairs by size, each set up on first use (most ticks need the
+        # small ones; setting up every size for a batch of 64 took about 2 s).
+        self._slots = [[None] * len(self._tier_rows) for _ in range(batch_size)]
 
     # --- problem structure ---------------------------------------------------------------------
-    def _setup(self) -> list[_Tier]:
-        """One episode's OSQP pairs, one per size in _TIER_ROWS (fixed sparsity, placeholder values)."""
-        full = self._speed_start  # collision + contact rows
-        return [self._setup_tier(rows) for rows in sorted({min(rows, full) for rows in _TIER_ROWS} | {full})]
+    def _tier(self, tiers: list, rows: int) -> _Tier:
+        """The slot's smallest OSQP pair that holds `rows` kept collision and contact rows."""
+        index = bisect.bisect_left(self._tier_rows, rows)
+        if tiers[index] is None:
+            tiers[index] = self._setup_tier(self._tier_rows[index])
+        return tiers[index]
 
     def _setup_tier(self, capacity: int) -> _Tier:
         """The hard and soft OSQP problems with room for `capacity` collision and contact rows.
@@ -604,7 +619,7 @@ class SafetyFilter:
         # iterations. The checks use the full rows.
         screenable = self._speed_start
         kept = [j for j in range(screenable) if b[j] > -cap]
-        tier = next(tier for tier in tiers if tier.capacity >= len(kept))
+        tier = self._tier(tiers, len(kept))
         tier.load(ux, uy, [ax[j] for j in kept], [ay[j] for j in kept], [b[j] for j in kept],
                   sum(j < self._num_collision for j in kept), ax[screenable:], ay[screenable:], b[screenable])
 

@@ -91,7 +91,7 @@ def test_a_solved_hard_answer_that_misses_a_row_is_refined_rather_than_relaxed(m
 
     def polished_off_the_row(problem, q, l, Ax, refine_eps):
         x, *rest = real_solve(problem, q, l, Ax, refine_eps)
-        if any(problem is tier.hard for tier in f._slots[0]):
+        if any(tier is not None and problem is tier.hard for tier in f._slots[0]):
             x = x + np.array([1e-3, 0.0])  # 1 mm/s into the wall's row
         return (x, *rest)
 
