@@ -455,7 +455,8 @@ class SafetyFilter:
         # The soft problem. Exact (L1) penalty on the slacks plus a small quadratic term: the weights
         # rank collisions above contact, and P stays well conditioned for ADMM (a huge quadratic
         # weight made OSQP need thousands of iterations).
-        P = sparse.diags(np.concatenate([[2.0, 2.0], np.full(n + 1, 2.0 * c.slack_quadratic_weight)]), format="csc")
+        slack_weights = np.full(n + 1, 2.0 * c.slack_quadratic_weight)
+        P = sparse.diags(np.concatenate([[2.0, 2.0], slack_weights]), format="csc")
         rows = np.arange(m)
         indices = [rows, rows]
         indices += [np.array([i, m + i]) for i in range(n)]
@@ -646,8 +647,9 @@ class SafetyFilter:
             # infeasibility certificate); the next tick starts that problem afresh instead.
             tier.hard.warm_start(x=np.zeros(2), y=np.zeros(len(tier.hard_lower)))
         # Stage 2: infeasible (or unsolved) hard problem: the soft problem always has a solution.
-        x, status_val, status, soft_time, soft_iterations = self._solve(tier.soft, tier.q, tier.lower, tier.Ax,
-                                                                        c.relaxed_refine_eps)
+        x, status_val, status, soft_time, soft_iterations = self._solve(
+            tier.soft, tier.q, tier.lower, tier.Ax, c.relaxed_refine_eps
+        )
         solve_time += soft_time
         iterations += soft_iterations
         u = x[:2].copy()
@@ -679,9 +681,9 @@ class SafetyFilter:
         rows = range(self._speed_start, self._num_rows)
         r = math.hypot(ux, uy)
         c, s = (ux / r, uy / r) if r > 0.0 else (1.0, 0.0)  # the speed polygon's vertex direction (_turned)
-        return rows_feasible([ax[j] for j in itertools.chain(rows, kept)], [ay[j] for j in itertools.chain(rows, kept)],
-                             [b[j] - tolerance for j in itertools.chain(rows, kept)], (cap * c, cap * s),
-                             self.config.speed_polygon_sides, (c, s))
+        order = list(itertools.chain(rows, kept))
+        return rows_feasible([ax[j] for j in order], [ay[j] for j in order], [b[j] - tolerance for j in order],
+                             (cap * c, cap * s), self.config.speed_polygon_sides, (c, s))
 
     def _solve(self, problem, q, l, Ax, refine_eps: float | None):
         """update + solve; a second pass to `refine_eps` (None: none) when polishing missed the active set.
@@ -702,7 +704,8 @@ class SafetyFilter:
         solve_time = info.update_time + info.solve_time + info.polish_time
         iterations = info.iter
         if status_val == _SOLVED and info.status_polish != 1:
-            return self._refine(problem, refine_eps, solve_time, iterations, solver.solution.x, status_val, info.status)
+            x = solver.solution.x
+            return self._refine(problem, refine_eps, solve_time, iterations, x, status_val, info.status)
         return solver.solution.x, status_val, info.status, solve_time, iterations  # x: a fresh copy
 
     def _refine(self, problem, eps, solve_time, iterations, x, status_val, status):

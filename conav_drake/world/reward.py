@@ -57,7 +57,8 @@ def paper_reward(
         default=config.progress_factor * (d_goal_previous - d_goal),
     )
     if config.contact_strain_factor > 0.0:
-        ends = (d_min < 0.0) | (d_pr > config.contact_distance_m) | (d_o < config.static_distance_m) | (d_goal < goal_tolerance_m)
+        ends = ((d_min < 0.0) | (d_pr > config.contact_distance_m) | (d_o < config.static_distance_m)
+                | (d_goal < goal_tolerance_m))
         strain = np.maximum(d_pr - config.contact_strain_distance_m, 0.0)
         reward = reward - np.where(ends, 0.0, config.contact_strain_factor * strain)
     return reward
