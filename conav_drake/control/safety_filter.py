@@ -427,20 +427,19 @@ class SafetyFilter:
         self._speed_base = (-regular_polygon_normals(c.speed_polygon_sides, 0.0)).tolist()
         full = self._speed_start  # collision + contact rows
         self._tier_rows = sorted({min(rows, full) for rows in _TIER_ROWS} | {full})
-        # Per episode slot, its OSQP pairs by size, each set up on first use (most ticks need the
-        # small ones; setting up every size for a batch of 64 took about 2 s).
-        self._slots = [[None] * len(self._tier_rows) for _ in range(batch_size)]
+        self._problems = {rows: self._problem_data(rows) for rows in self._tier_rows}
+        # Per episode slot, its OSQP pairs by size, set up here rather than on first use: a setup
+        # takes about a millisecond, which the Drake diagram's control chain cannot spare.
+        self._slots = [[self._setup_tier(rows) for rows in self._tier_rows] for _ in range(batch_size)]
 
     # --- problem structure ---------------------------------------------------------------------
-    def _tier(self, tiers: list, rows: int) -> _Tier:
+    def _tier(self, tiers: list[_Tier], rows: int) -> _Tier:
         """The slot's smallest OSQP pair that holds `rows` kept collision and contact rows."""
-        index = bisect.bisect_left(self._tier_rows, rows)
-        if tiers[index] is None:
-            tiers[index] = self._setup_tier(self._tier_rows[index])
-        return tiers[index]
+        return tiers[bisect.bisect_left(self._tier_rows, rows)]
 
-    def _setup_tier(self, capacity: int) -> _Tier:
-        """The hard and soft OSQP problems with room for `capacity` collision and contact rows.
+    def _problem_data(self, capacity: int) -> dict:
+        """The setup data of the hard and soft problems with room for `capacity` collision and
+        contact rows (placeholder values), shared by every episode slot's pair of that size.
 
         Rows: [kept collision and contact rows (capacity, unused ones get l = -inf), speed (K_s)];
         the soft problem adds [slack >= 0 (capacity + 1)]. Columns: u_x and u_y touch every row;
@@ -456,33 +455,48 @@ class SafetyFilter:
         # rank collisions above contact, and P stays well conditioned for ADMM (a huge quadratic
         # weight made OSQP need thousands of iterations).
         slack_weights = np.full(n + 1, 2.0 * c.slack_quadratic_weight)
-        P = sparse.diags(np.concatenate([[2.0, 2.0], slack_weights]), format="csc")
         rows = np.arange(m)
         indices = [rows, rows]
         indices += [np.array([i, m + i]) for i in range(n)]
         indices += [np.concatenate([np.arange(n), [m + n]])]
         indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])])
         Ax = np.ones(indptr[-1])  # placeholders, and the slacks' bound rows' ones
-        A = sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr), shape=(m + n + 1, 2 + n + 1))
-        q = np.concatenate([[0.0, 0.0], np.full(n, c.collision_slack_weight), [c.contact_slack_weight]])
-        lower = np.concatenate([np.full(m, -_INF), np.zeros(n + 1)])
-        soft, hard = osqp.OSQP(), osqp.OSQP()
-        soft.setup(P, q, A, lower, np.full(m + n + 1, _INF), verbose=False, **dataclasses.asdict(c.osqp))
+        soft = dict(
+            P=sparse.diags(np.concatenate([[2.0, 2.0], slack_weights]), format="csc"),
+            q=np.concatenate([[0.0, 0.0], np.full(n, c.collision_slack_weight), [c.contact_slack_weight]]),
+            A=sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr), shape=(m + n + 1, 2 + n + 1)),
+            l=np.concatenate([np.full(m, -_INF), np.zeros(n + 1)]),
+            u=np.full(m + n + 1, _INF),
+        )
         # The hard rows alone, without slacks (same row order), solved first. Solving the soft
         # problem alone is not enough: a sliver between near-opposite rows can need multipliers
         # above the slack weights, and the soft optimum then gives up a constraint that could be
         # kept (measured: 2 of 10,000 ticks).
-        hard_A = sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2))
-        hard.setup(sparse.diags([2.0, 2.0], format="csc"), np.zeros(2), hard_A, np.full(m, -_INF),
-                   np.full(m, _INF), verbose=False, **dataclasses.asdict(c.osqp))
-        return _Tier(capacity=n, q=q, lower=lower, Ax=Ax, soft=soft, hard=hard)
+        hard = dict(
+            P=sparse.diags([2.0, 2.0], format="csc"),
+            q=np.zeros(2),
+            A=sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2)),
+            l=np.full(m, -_INF),
+            u=np.full(m, _INF),
+        )
+        return {"soft": soft, "hard": hard, "Ax": Ax}
+
+    def _setup_tier(self, capacity: int) -> _Tier:
+        """One episode slot's hard and soft OSQP problems of one size, and their buffers."""
+        data = self._problems[capacity]
+        settings = dataclasses.asdict(self.config.osqp)
+        soft, hard = osqp.OSQP(), osqp.OSQP()
+        soft.setup(**data["soft"], verbose=False, **settings)
+        hard.setup(**data["hard"], verbose=False, **settings)
+        return _Tier(capacity=capacity, q=data["soft"]["q"].copy(), lower=data["soft"]["l"].copy(),
+                     Ax=data["Ax"].copy(), soft=soft, hard=hard)
 
     def _collision_rows(self, ax, ay, b, count, x, y, radius, discs) -> float:
         """Appends `count` rows (a u >= b) for the nearest `discs`; returns the nearest gap (inf if none).
 
         discs: the valid (centre x, y, velocity x, y, clearance) tuples. The rows keep input order,
-        so a row keeps its human from tick to tick (OSQP warm-starts each row's dual from the
-        previous tick); rows beyond the discs are unused (a = 0, b = -inf).
+        so from tick to tick the rows keep their humans' order (OSQP warm-starts each row's dual from
+        the previous tick's); rows beyond the discs are unused (a = 0, b = -inf).
         """
         if count == 0:
             return math.inf
