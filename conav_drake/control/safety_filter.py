@@ -461,24 +461,24 @@ class SafetyFilter:
         indices += [np.concatenate([np.arange(n), [m + n]])]
         indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])])
         Ax = np.ones(indptr[-1])  # placeholders, and the slacks' bound rows' ones
-        soft = dict(
-            P=sparse.diags(np.concatenate([[2.0, 2.0], slack_weights]), format="csc"),
-            q=np.concatenate([[0.0, 0.0], np.full(n, c.collision_slack_weight), [c.contact_slack_weight]]),
-            A=sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr), shape=(m + n + 1, 2 + n + 1)),
-            l=np.concatenate([np.full(m, -_INF), np.zeros(n + 1)]),
-            u=np.full(m + n + 1, _INF),
-        )
+        soft = {
+            "P": sparse.diags(np.concatenate([[2.0, 2.0], slack_weights]), format="csc"),
+            "q": np.concatenate([[0.0, 0.0], np.full(n, c.collision_slack_weight), [c.contact_slack_weight]]),
+            "A": sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr), shape=(m + n + 1, 2 + n + 1)),
+            "l": np.concatenate([np.full(m, -_INF), np.zeros(n + 1)]),
+            "u": np.full(m + n + 1, _INF),
+        }
         # The hard rows alone, without slacks (same row order), solved first. Solving the soft
         # problem alone is not enough: a sliver between near-opposite rows can need multipliers
         # above the slack weights, and the soft optimum then gives up a constraint that could be
         # kept (measured: 2 of 10,000 ticks).
-        hard = dict(
-            P=sparse.diags([2.0, 2.0], format="csc"),
-            q=np.zeros(2),
-            A=sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2)),
-            l=np.full(m, -_INF),
-            u=np.full(m, _INF),
-        )
+        hard = {
+            "P": sparse.diags([2.0, 2.0], format="csc"),
+            "q": np.zeros(2),
+            "A": sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2)),
+            "l": np.full(m, -_INF),
+            "u": np.full(m, _INF),
+        }
         return {"soft": soft, "hard": hard, "Ax": Ax}
 
     def _setup_tier(self, capacity: int) -> _Tier:
