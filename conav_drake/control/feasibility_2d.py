@@ -27,7 +27,8 @@ def rows_feasible(ax: list, ay: list, b: list, start: tuple[float, float] = (0.0
                   objective: tuple[float, float] = (1.0, 0.5)) -> bool:
     """True iff some u has a_j . u >= b_j for every row j (within rounding).
 
-    ax, ay, b: the rows (a_j need not be unit vectors; a row with a_j = 0 holds iff b_j <= 0).
+    ax, ay, b: the rows, at unit scale (|a_j| about 1, as the filter's: the rounding tolerances are
+    absolute, and |a_j|^2 must not underflow); a row with a_j = 0 holds iff b_j <= 0.
     `start`: the first point; the caller promises that it satisfies the first `held` rows (they
     are not checked, only used to bound later lines). The answer depends on neither `start` nor
     `objective`, but the time does: each row that cuts off the point costs a pass over the
@@ -40,26 +41,38 @@ def rows_feasible(ax: list, ay: list, b: list, start: tuple[float, float] = (0.0
         ajx, ajy, bj = ax[j], ay[j], b[j]
         if ajx * ux + ajy * uy >= bj - _ROUNDING * (1.0 + abs(bj)):
             continue
+        if ajx == 0.0 and ajy == 0.0:
+            return False  # 0 >= b_j fails
         norm_sq = ajx * ajx + ajy * ajy
         if norm_sq == 0.0:
-            return False  # 0 >= b_j fails
+            raise ValueError(f"rows: row {j} has |a|^2 below the smallest float ({ajx!r}, {ajy!r}); scale the rows")
         # The line a_j . u = b_j as u = p + t d; each earlier row leaves coefficient * t >= rhs.
         px, py = ajx * bj / norm_sq, ajy * bj / norm_sq
         dx, dy = -ajy, ajx
         low, high = -math.inf, math.inf
+        length = abs(dx) + abs(dy)
         for rx, ry, rb in zip(ax[:j], ay[:j], b[:j]):
             coefficient = rx * dx + ry * dy
             rhs = rb - (rx * px + ry * py)
-            if coefficient > 0.0:
+            if abs(coefficient) <= _ROUNDING * (abs(rx) + abs(ry)) * length:
+                if rhs > _ROUNDING * (1.0 + abs(rb)):
+                    return False  # a parallel row that the whole line misses
+            elif coefficient > 0.0:
                 low = max(low, rhs / coefficient)
-            elif coefficient < 0.0:
+            else:
                 high = min(high, rhs / coefficient)
-            elif rhs > _ROUNDING * (1.0 + abs(rb)):
-                return False  # a parallel row that the whole line misses
-        if low > high + _ROUNDING * (1.0 + abs(low) + abs(high)):
+        if _empty(low, high):
             return False
         t = high if cx * dx + cy * dy > 0.0 else low
         if not math.isfinite(t):  # unbounded that way: any finite point of the interval will do
             t = low if math.isfinite(low) else high if math.isfinite(high) else 0.0
         ux, uy = px + t * dx, py + t * dy
     return True
+
+
+def _empty(low: float, high: float) -> bool:
+    """[low, high] is empty beyond rounding; an infinite gap (a ratio that overflowed) is empty."""
+    if not low > high:
+        return False
+    gap = low - high
+    return gap > _ROUNDING * (1.0 + max(abs(low), abs(high))) if math.isfinite(gap) else True

@@ -62,7 +62,8 @@ Eight-sided polygons, eps 3e-3 with polishing (and a second pass to refine_eps, 
 relaxed_refine_eps for the soft problem, when polishing misses the active set) and no Ruiz
 scaling came out of measurements (docs/control.md).
 
-Rows that no u inside the speed disc can violate are left out of OSQP's problems (exact). A
+Rows that no u inside the speed polygon (relaxed by feasibility_tolerance) can violate are left
+out of OSQP's problems and the feasibility test (exact; _kept_rows). A
 typical tick keeps about 8 of the 40 collision and contact rows, and ADMM's time per iteration
 grows with the rows, so each episode slot holds OSQP pairs in a few sizes (_TIER_ROWS) and a
 tick uses the smallest that holds its kept rows. Each has fixed sparsity (unused rows get
@@ -383,12 +384,16 @@ def _closest_point(x: float, y: float, x0: float, y0: float, x1: float, y1: floa
     return x0 + t * dx, y0 + t * dy
 
 
-def _turned(base: list, y: float, x: float) -> tuple[list, list]:
-    """([x's], [y's]) of the vectors `base` ((x, y) pairs) turned by the angle of (x, y); (0, 0) turns
-    by 0, as arctan2 does. The unit vector of (x, y) gives the rotation without trigonometry."""
+def _unit(x: float, y: float) -> tuple[float, float]:
+    """(cos, sin) of the angle of (x, y), without trigonometry; (0, 0) has angle 0, as in arctan2."""
     r = math.hypot(x, y)
-    c, s = (x / r, y / r) if r > 0.0 else (1.0, 0.0)
-    return [bx * c - by * s for bx, by in base], [bx * s + by * c for bx, by in base]
+    return (x / r, y / r) if r > 0.0 else (1.0, 0.0)
+
+
+def _turned(base: list, y: float, x: float) -> tuple[list, list]:
+    """([x's], [y's]) of the vectors `base` ((x, y) pairs) turned by the angle of (x, y)."""
+    cos, sin = _unit(x, y)
+    return [bx * cos - by * sin for bx, by in base], [bx * sin + by * cos for bx, by in base]
 
 
 def _violation(ax: list, ay: list, b: list, u0: float, u1: float) -> float:
@@ -494,9 +499,9 @@ class SafetyFilter:
     def _collision_rows(self, ax, ay, b, count, x, y, radius, discs) -> float:
         """Appends `count` rows (a u >= b) for the nearest `discs`; returns the nearest gap (inf if none).
 
-        discs: the valid (centre x, y, velocity x, y, clearance) tuples. The rows keep input order,
-        so from tick to tick the rows keep their humans' order (OSQP warm-starts each row's dual from
-        the previous tick's); rows beyond the discs are unused (a = 0, b = -inf).
+        discs: the valid (centre x, y, velocity x, y, clearance) tuples, kept in input order; rows
+        beyond the discs are unused (a = 0, b = -inf). (OSQP's warm start of a row's dual comes
+        from whichever row held that place when the same problem size was last used.)
         """
         if count == 0:
             return math.inf
@@ -628,12 +633,11 @@ class SafetyFilter:
         # cos(pi/K_s) (|u| - cap): no pass then, and no need to scan the rows.
         if math.sqrt(ux * ux + uy * uy) <= cap + 1e-8 and _violation(ax, ay, b, ux, uy) <= _PASS_TOLERANCE:
             return FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, cap, "not run", 0, 0.0)
-        # Rows no u inside the speed disc can violate (b <= -cap |a|, and |a| = 1 for every used
-        # row; the speed polygon lies in that disc) are left out of OSQP's problem: exact, and the
-        # smallest problem that holds the rest (_TIER_ROWS) needs fewer and cheaper ADMM
-        # iterations. The checks use the full rows.
+        # Rows that cannot matter are left out of OSQP's problems (exact), and the smallest problem
+        # that holds the rest (_TIER_ROWS) needs fewer and cheaper ADMM iterations. The checks use
+        # the full rows.
         screenable = self._speed_start
-        kept = [j for j in range(screenable) if b[j] > -cap]
+        kept = self._kept_rows(b, cap)
         tier = self._tier(tiers, len(kept))
         tier.load(ux, uy, [ax[j] for j in kept], [ay[j] for j in kept], [b[j] for j in kept],
                   sum(j < self._num_collision for j in kept), ax[screenable:], ay[screenable:], b[screenable])
@@ -641,7 +645,7 @@ class SafetyFilter:
         # Stage 1: the hard rows alone, unless they provably cannot hold within the tolerance that
         # "optimal" allows (then OSQP would only spend its iterations certifying that). Feasible
         # ticks end here, exactly on the hard optimum.
-        u, status_val, status, solve_time, iterations = None, None, "skipped", 0.0, 0
+        u, status_val, status, solve_time, iterations = None, None, None, 0.0, 0  # hard problem not run
         if self._hard_rows_feasible(ax, ay, b, kept, cap, ux, uy):
             u, status_val, status, solve_time, iterations = self._solve(
                 tier.hard, tier.hard_q, tier.hard_lower, tier.hard_Ax, c.refine_eps
@@ -684,20 +688,29 @@ class SafetyFilter:
         return self._result(u, u_policy, outcome, _violation(ax, ay, b, *u.tolist()), cap, status, iterations,
                             solve_time)
 
+    def _kept_rows(self, b: list, cap: float) -> list[int]:
+        """The collision and contact rows that some u inside the speed polygon, relaxed by
+        feasibility_tolerance, can violate: every used row has |a| = 1, so a row with
+        b - tolerance <= -R, R the relaxed polygon's circumradius, holds everywhere in it (and in
+        the polygon itself, inside the disc of radius cap < R). The feasibility test and OSQP get
+        these rows only, exactly the same problems as with every row."""
+        tolerance = self.config.feasibility_tolerance
+        threshold = tolerance - (cap * self._speed_shrink + tolerance) / self._speed_shrink
+        return [j for j in range(self._speed_start) if b[j] > threshold]
+
     def _hard_rows_feasible(self, ax, ay, b, kept, cap, ux, uy) -> bool:
         """Whether some u misses no hard row by more than feasibility_tolerance (exact, in 2-D).
 
-        The screened-out rows cannot be violated inside the speed polygon, so the speed rows and
-        the kept ones decide. The search starts at the speed polygon's vertex along u_policy,
-        which no speed row cuts off (feasibility_2d.rows_feasible).
+        The rows left out by _kept_rows hold everywhere in the relaxed speed polygon, so the speed
+        rows and the kept ones decide. The search starts at the speed polygon's vertex along
+        u_policy, which no relaxed speed row cuts off (feasibility_2d.rows_feasible).
         """
         tolerance = self.config.feasibility_tolerance
         rows = range(self._speed_start, self._num_rows)
-        r = math.hypot(ux, uy)
-        c, s = (ux / r, uy / r) if r > 0.0 else (1.0, 0.0)  # the speed polygon's vertex direction (_turned)
+        cos, sin = _unit(ux, uy)  # the speed polygon's vertex direction (_turned)
         order = list(itertools.chain(rows, kept))
         return rows_feasible([ax[j] for j in order], [ay[j] for j in order], [b[j] - tolerance for j in order],
-                             (cap * c, cap * s), self.config.speed_polygon_sides, (c, s))
+                             (cap * cos, cap * sin), self.config.speed_polygon_sides, (cos, sin))
 
     def _solve(self, problem, q, l, Ax, refine_eps: float | None):
         """update + solve; a second pass to `refine_eps` (None: none) when polishing missed the active set.

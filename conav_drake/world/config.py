@@ -292,10 +292,11 @@ class RewardConfig:
     discomfort_factor: float = 2.5  # DS-RNN: factor 10 x dt 0.25
     success_reward: float = 10.0
     progress_factor: float = 2.0
-    # Not in the paper (factor 0: Eq. 5 / 6 as printed). A step that ends no episode and leaves the
-    # handle more than contact_strain_distance_m from the hands costs contact_strain_factor per
-    # metre beyond it: a dense signal ahead of the -20 for contact loss, so that a policy keeps
-    # slack for a patient who pauses (docs/policy.md, session 8).
+    # Not in the paper (factor 0: Eq. 5 / 6 as printed). A step that ends in no collision, contact
+    # loss or goal (a timeout's last step included) and leaves the handle more than
+    # contact_strain_distance_m from the hands costs contact_strain_factor per metre beyond it: a
+    # dense signal ahead of the -20 for contact loss, so that a policy keeps slack for a patient
+    # who pauses (docs/policy.md, session 8).
     contact_strain_factor: float = 0.0
     contact_strain_distance_m: float = 0.10
 

@@ -28,6 +28,12 @@ RUNNING, SUCCESS, COLLISION_DYNAMIC, COLLISION_STATIC, CONTACT_LOSS, TIMEOUT = r
 OUTCOME_NAMES = ("running", "success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
 
 
+def _terminal(config: RewardConfig, d_min, d_pr, d_o, d_goal, goal_tolerance_m: float) -> tuple:
+    """Eq. 5/6's conditions that end an episode, in the printed order: collision, contact loss,
+    static collision, goal (the reward's branches and the outcome share them)."""
+    return d_min < 0.0, d_pr > config.contact_distance_m, d_o < config.static_distance_m, d_goal < goal_tolerance_m
+
+
 def paper_reward(
     config: RewardConfig,
     d_min: np.ndarray,
@@ -39,14 +45,9 @@ def paper_reward(
 ) -> np.ndarray:
     """Eq. 6 (Eq. 5 when d_o is inf) for each episode (B,), plus the contact strain term when
     config.contact_strain_factor > 0 (not the paper's; RewardConfig)."""
+    collision, contact_loss, static, goal = _terminal(config, d_min, d_pr, d_o, d_goal, goal_tolerance_m)
     reward = np.select(
-        [
-            d_min < 0.0,
-            d_pr > config.contact_distance_m,
-            d_o < config.static_distance_m,
-            (d_min > 0.0) & (d_min < config.discomfort_distance_m),
-            d_goal < goal_tolerance_m,
-        ],
+        [collision, contact_loss, static, (d_min > 0.0) & (d_min < config.discomfort_distance_m), goal],
         [
             np.full_like(d_min, config.collision_reward),
             np.full_like(d_min, config.contact_loss_reward),
@@ -57,8 +58,8 @@ def paper_reward(
         default=config.progress_factor * (d_goal_previous - d_goal),
     )
     if config.contact_strain_factor > 0.0:
-        ends = ((d_min < 0.0) | (d_pr > config.contact_distance_m) | (d_o < config.static_distance_m)
-                | (d_goal < goal_tolerance_m))
+        # Every step but those four pays it, a timeout's last one too (the reward sees no step count).
+        ends = collision | contact_loss | static | goal
         strain = np.maximum(d_pr - config.contact_strain_distance_m, 0.0)
         reward = reward - np.where(ends, 0.0, config.contact_strain_factor * strain)
     return reward
@@ -76,13 +77,7 @@ def episode_outcome(
 ) -> np.ndarray:
     """Outcome code (B,) after a step: RUNNING or one of the terminal outcomes."""
     return np.select(
-        [
-            d_min < 0.0,
-            d_pr > config.contact_distance_m,
-            d_o < config.static_distance_m,
-            d_goal < goal_tolerance_m,
-            steps >= max_steps,
-        ],
+        [*_terminal(config, d_min, d_pr, d_o, d_goal, goal_tolerance_m), steps >= max_steps],
         [COLLISION_DYNAMIC, CONTACT_LOSS, COLLISION_STATIC, SUCCESS, TIMEOUT],
         default=RUNNING,
     )

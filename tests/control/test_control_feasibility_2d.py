@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -33,8 +34,8 @@ row = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-3.0, 3.0)
 @settings(max_examples=400, deadline=None)
 @given(st.lists(row, max_size=12))
 def test_agrees_with_the_exact_enumeration(rows):
-    # Beyond rounding both ways: feasible means the rows tightened by 1e-6 are feasible to the
-    # exact solver's vertex enumeration, infeasible that the rows loosened by 1e-6 are not.
+    # Beyond rounding both ways: feasible means the rows loosened by 1e-6 (b - 1e-6) are feasible
+    # to the exact solver's vertex enumeration, infeasible that the rows tightened by 1e-6 are not.
     rows = [r for r in rows if r[0] ** 2 + r[1] ** 2 > 1e-6]  # enumeration skips degenerate rows
     if in_box(rows):
         assert exact_feasible(rows, shift=-1e-6)
@@ -67,3 +68,25 @@ def test_degenerate_rows():
     assert rows_feasible(ax, ay, [-0.1] * 3)  # n_k . u >= -0.1: a triangle around 0
     assert not rows_feasible(ax, ay, [0.1] * 3)  # n_k . u >= 0.1 for normals summing to 0
     assert rows_feasible([], [], [])
+
+
+def test_near_copies_and_near_parallel_rows():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        rows = [tuple(r) for r in rng.uniform(-2.0, 2.0, size=(rng.integers(1, 6), 3))]
+        # Each row again, turned and shifted by about an ulp: the same feasible set to rounding.
+        copies = [(x * (1 + 1e-16 * rng.normal()), y + 1e-16 * rng.normal(), rb + 1e-15 * rng.normal())
+                  for x, y, rb in rows]
+        assert in_box(rows + copies) == in_box(rows) == exact_feasible(rows)
+    # A strip between two near-parallel rows, 1e-9 wide or missing by 1e-9 (a 1e-13 tilt).
+    tilt = 1e-13
+    assert in_box([(1.0, 0.0, 0.5), (-1.0, tilt, -0.5 - 1e-9)])
+    assert not in_box([(1.0, 0.0, 0.5), (-1.0, tilt, -0.5 + 1e-9)])
+
+
+def test_rows_at_other_scales():
+    # Large rows are fine; rows whose square underflows are refused with the row named.
+    assert rows_feasible([1e6, -1e6], [0.0, 0.0], [1e6, -2e6])
+    assert not rows_feasible([1e6, -1e6], [0.0, 0.0], [2e6, -1e6])
+    with pytest.raises(ValueError, match="row 0"):
+        rows_feasible([1e-200], [0.0], [1.0])

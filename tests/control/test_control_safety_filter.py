@@ -91,7 +91,7 @@ def test_a_solved_hard_answer_that_misses_a_row_is_refined_rather_than_relaxed(m
 
     def polished_off_the_row(problem, q, l, Ax, refine_eps):
         x, *rest = real_solve(problem, q, l, Ax, refine_eps)
-        if any(tier is not None and problem is tier.hard for tier in f._slots[0]):
+        if any(problem is tier.hard for tier in f._slots[0]):
             x = x + np.array([1e-3, 0.0])  # 1 mm/s into the wall's row
         return (x, *rest)
 
@@ -346,3 +346,76 @@ def test_batch_arrays_are_validated_naming_the_field():
         CoNavBatch.from_arrays(**{**fields, "human_mask": np.ones((2, 3))})
     with pytest.raises(ValueError, match="u_policy"):
         SafetyFilter(batch_size=2).filter_batch(CoNavBatch.from_arrays(**fields), np.zeros((2, 3)))
+
+
+def _soft_reference(rows, u_policy, config) -> np.ndarray:
+    """The soft problem as the module docstring writes it (one slack per collision row, one for all
+    contact rows, speed rows hard), built densely from scratch and solved tightly: an independent
+    check of the filter's sized, screened problems and their slack coefficients."""
+    import osqp
+    import scipy.sparse as sparse
+
+    used = rows.b > -1e29
+    nc, kc = rows.num_collision, rows.num_contact
+    slacks = nc + 1
+    a = np.zeros((len(rows.b), 2 + slacks))
+    a[:, :2] = rows.a
+    a[np.arange(nc), 2 + np.arange(nc)] = 1.0
+    a[nc:nc + kc, 2 + nc] = 1.0
+    a = np.vstack([a[used], np.hstack([np.zeros((slacks, 2)), np.eye(slacks)])])
+    lower = np.concatenate([rows.b[used], np.zeros(slacks)])
+    q = np.concatenate([-2.0 * u_policy, np.full(nc, config.collision_slack_weight), [config.contact_slack_weight]])
+    P = sparse.diags(np.concatenate([[2.0, 2.0], np.full(slacks, 2.0 * config.slack_quadratic_weight)]), format="csc")
+    problem = osqp.OSQP()
+    problem.setup(P, q, sparse.csc_matrix(a), lower, np.full(len(lower), np.inf), verbose=False,
+                  eps_abs=1e-9, eps_rel=1e-9, max_iter=200_000, polishing=True)
+    solution = problem.solve()
+    assert solution.info.status == "solved"
+    return solution.x[:2]
+
+
+def test_relaxed_answers_solve_the_soft_problem_as_written():
+    # Closed-loop ticks where the hard rows cannot all hold: the filter's answer is the soft
+    # problem's optimum (within its tolerances), so collisions outrank contact as the weights say.
+    f = SafetyFilter()
+    recorded = []
+
+    def controller(state, u_policy, goal):
+        result = f.filter(state, u_policy)
+        if result.outcome == "relaxed":
+            recorded.append((result.u, _soft_reference(f.constraints(state, u_policy), u_policy, f.config)))
+        return result.u
+
+    for _ in closed_loop_problems(np.random.default_rng(11), 400, controller):
+        pass
+    assert len(recorded) > 50
+    errors = np.array([np.linalg.norm(u - reference) for u, reference in recorded])
+    assert np.max(errors) < 5e-3 and np.median(errors) < 1e-6
+
+
+def test_the_feasibility_test_decides_at_the_tolerance():
+    # The exact test before the hard problem skips it only when no u is within
+    # feasibility_tolerance of every row: for rows whose exact threshold t* (the least relaxation
+    # that makes them feasible) is known, it must answer "feasible" just above t* and not below.
+    f = SafetyFilter()
+    checked = 0
+    for state, u_policy, _ in closed_loop_problems(np.random.default_rng(12), 300,
+                                                    lambda state, u_policy, goal: f.filter(state, u_policy).u):
+        rows = f.constraints(state, u_policy)
+        if solve_2d_qp(u_policy, rows.a, rows.b).feasible:
+            continue
+        low, high = 0.0, 2.0  # bisection on the exact solver's answer for the rows relaxed by t
+        for _ in range(40):
+            middle = 0.5 * (low + high)
+            low, high = (low, middle) if solve_2d_qp(u_policy, rows.a, rows.b - middle).feasible else (middle, high)
+        ux, uy = u_policy.tolist()
+        ax, ay, b = rows.a[:, 0].tolist(), rows.a[:, 1].tolist(), rows.b.tolist()
+        for tolerance, expected in ((high * (1 + 1e-6) + 1e-9, True), (low * (1 - 1e-6) - 1e-9, False)):
+            if tolerance <= 0.0:
+                continue
+            f.config.feasibility_tolerance = tolerance
+            kept = f._kept_rows(b, rows.speed_cap_mps)
+            assert f._hard_rows_feasible(ax, ay, b, kept, rows.speed_cap_mps, ux, uy) is expected
+            checked += 1
+        f.config.feasibility_tolerance = SafetyFilterConfig.feasibility_tolerance
+    assert checked > 50
