@@ -369,7 +369,7 @@ def _soft_reference(rows, u_policy, config) -> np.ndarray:
     problem = osqp.OSQP()
     problem.setup(P, q, sparse.csc_matrix(a), lower, np.full(len(lower), np.inf), verbose=False,
                   eps_abs=1e-9, eps_rel=1e-9, max_iter=200_000, polishing=True)
-    solution = problem.solve()
+    solution = problem.solve(raise_error=False)
     assert solution.info.status == "solved"
     return solution.x[:2]
 
