@@ -299,8 +299,8 @@ def _pct(value: float) -> str:
 
 def markdown_tables(results: list[dict], effects: list[dict]) -> str:
     lines = [
-        "| scenario | humans | policy | filter | stop | episodes | success % | dyn. coll. % | static coll. % "
-        "| contact loss % | timeout % | nav. time s | interventions % | filter solve p50 / p99 us |",
+        ("| scenario | humans | policy | filter | stop | episodes | success % | dyn. coll. % | static coll. % "
+         "| contact loss % | timeout % | nav. time s | interventions % | filter solve p50 / p99 us |"),
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
@@ -318,8 +318,8 @@ def markdown_tables(results: list[dict], effects: list[dict]) -> str:
         "",
         "Filter effect (same arm, filter on vs off):",
         "",
-        "| scenario | humans | policy | filter | stop | collisions off % | collisions on % | reduction % "
-        "| success change (points) | contact loss on % |",
+        ("| scenario | humans | policy | filter | stop | collisions off % | collisions on % | reduction % "
+         "| success change (points) | contact loss on % |"),
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in effects:

@@ -93,7 +93,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 import osqp
-import scipy.sparse as sparse
+from scipy import sparse
 
 from conav_drake.config import ConfigError, check_positive, check_range
 from conav_drake.control.feasibility_2d import rows_feasible
@@ -234,7 +234,7 @@ class SafetyFilterConfig:
     osqp: OsqpSettings = dataclasses.field(default_factory=OsqpSettings)
 
     @classmethod
-    def for_scenario(cls, scenario) -> "SafetyFilterConfig":
+    def for_scenario(cls, scenario) -> SafetyFilterConfig:
         """The defaults with a scenario's control tick and speed limit (duck-typed ScenarioConfig), and
         its obstacle margin beyond the distance the reward counts as a static collision (Eq. 6's
         d_o < 0.3 m ends an episode, so a filter that let the base within 0.05 m of furniture would

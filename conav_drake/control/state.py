@@ -155,7 +155,7 @@ class CoNavBatch:
     def from_arrays(*, robot_position, robot_heading, robot_radius, human_positions, human_velocities,
                     human_radii, human_mask, obstacle_segments, segment_mask, patient_position,
                     patient_velocity, patient_known=None, obstacle_points=None, point_mask=None,
-                    handle_in_base=None, robot_velocity=None) -> "CoNavBatch":
+                    handle_in_base=None, robot_velocity=None) -> CoNavBatch:
         robot_position = _as_array("robot_position", robot_position, (None, 2))
         b = len(robot_position)
         human_positions = _as_array("human_positions", human_positions, (b, None, 2))
@@ -192,7 +192,7 @@ class CoNavBatch:
         return batch
 
     @staticmethod
-    def stack(states: list[CoNavState]) -> "CoNavBatch":
+    def stack(states: list[CoNavState]) -> CoNavBatch:
         """Pads validated states into one batch (ragged humans / obstacles masked)."""
         b = len(states)
         if b == 1:
@@ -237,7 +237,7 @@ class CoNavBatch:
         )
 
     @staticmethod
-    def _of_one(state: CoNavState) -> "CoNavBatch":
+    def _of_one(state: CoNavState) -> CoNavBatch:
         """A batch of one without padding copies."""
         known = state.patient_position is not None
         return CoNavBatch(
