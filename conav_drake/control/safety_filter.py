@@ -424,7 +424,6 @@ class SafetyFilter:
         self._lag_tick = c.dt_s - self._handle_lag
         cases = 1 + (c.contact_pause_decay is not None) + (c.contact_led_decay is not None)
         self._num_contact = c.contact_polygon_sides * cases
-        self._num_rows = self._num_collision + self._num_contact + c.speed_polygon_sides
         self._speed_start = self._num_collision + self._num_contact  # rows before it can be screened
         # The rows a = -normal of both polygons with a vertex at angle 0; each tick turns them
         # towards its vertex direction (negating before or after turning gives the same bits).
@@ -432,10 +431,11 @@ class SafetyFilter:
         self._speed_base = (-regular_polygon_normals(c.speed_polygon_sides, 0.0)).tolist()
         full = self._speed_start  # collision + contact rows
         self._tier_rows = sorted({min(rows, full) for rows in _TIER_ROWS} | {full})
-        self._problems = {rows: self._problem_data(rows) for rows in self._tier_rows}
+        problems = [self._problem_data(rows) for rows in self._tier_rows]
         # Per episode slot, its OSQP pairs by size, set up here rather than on first use: a setup
         # takes about a millisecond, which the Drake diagram's control chain cannot spare.
-        self._slots = [[self._setup_tier(rows) for rows in self._tier_rows] for _ in range(batch_size)]
+        self._slots = [[self._setup_tier(rows, data) for rows, data in zip(self._tier_rows, problems)]
+                       for _ in range(batch_size)]
 
     # --- problem structure ---------------------------------------------------------------------
     def _tier(self, tiers: list[_Tier], rows: int) -> _Tier:
@@ -469,7 +469,8 @@ class SafetyFilter:
         soft = {
             "P": sparse.diags(np.concatenate([[2.0, 2.0], slack_weights]), format="csc"),
             "q": np.concatenate([[0.0, 0.0], np.full(n, c.collision_slack_weight), [c.contact_slack_weight]]),
-            "A": sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr), shape=(m + n + 1, 2 + n + 1)),
+            "A": sparse.csc_matrix((Ax.copy(), np.concatenate(indices), indptr),
+                                   shape=(m + n + 1, 2 + n + 1)),
             "l": np.concatenate([np.full(m, -_INF), np.zeros(n + 1)]),
             "u": np.full(m + n + 1, _INF),
         }
@@ -480,15 +481,15 @@ class SafetyFilter:
         hard = {
             "P": sparse.diags([2.0, 2.0], format="csc"),
             "q": np.zeros(2),
-            "A": sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]), shape=(m, 2)),
+            "A": sparse.csc_matrix((np.ones(2 * m), np.concatenate([rows, rows]), [0, m, 2 * m]),
+                                   shape=(m, 2)),
             "l": np.full(m, -_INF),
             "u": np.full(m, _INF),
         }
         return {"soft": soft, "hard": hard, "Ax": Ax}
 
-    def _setup_tier(self, capacity: int) -> _Tier:
-        """One episode slot's hard and soft OSQP problems of one size, and their buffers."""
-        data = self._problems[capacity]
+    def _setup_tier(self, capacity: int, data: dict) -> _Tier:
+        """One episode slot's hard and soft OSQP problems of one size (_problem_data), and their buffers."""
         settings = dataclasses.asdict(self.config.osqp)
         soft, hard = osqp.OSQP(), osqp.OSQP()
         soft.setup(**data["soft"], verbose=False, **settings)
@@ -638,15 +639,17 @@ class SafetyFilter:
         # the full rows.
         screenable = self._speed_start
         kept = self._kept_rows(b, cap)
+        kept_ax, kept_ay, kept_b = [ax[j] for j in kept], [ay[j] for j in kept], [b[j] for j in kept]
+        speed_ax, speed_ay, speed_b = ax[screenable:], ay[screenable:], b[screenable:]
         tier = self._tier(tiers, len(kept))
-        tier.load(ux, uy, [ax[j] for j in kept], [ay[j] for j in kept], [b[j] for j in kept],
-                  sum(j < self._num_collision for j in kept), ax[screenable:], ay[screenable:], b[screenable])
+        num_collision = sum(j < self._num_collision for j in kept)
+        tier.load(ux, uy, kept_ax, kept_ay, kept_b, num_collision, speed_ax, speed_ay, speed_b[0])
 
         # Stage 1: the hard rows alone, unless they provably cannot hold within the tolerance that
         # "optimal" allows (then OSQP would only spend its iterations certifying that). Feasible
         # ticks end here, exactly on the hard optimum.
         u, status_val, status, solve_time, iterations = None, None, None, 0.0, 0  # hard problem not run
-        if self._hard_rows_feasible(ax, ay, b, kept, cap, ux, uy):
+        if self._hard_rows_feasible(speed_ax + kept_ax, speed_ay + kept_ay, speed_b + kept_b, cap, ux, uy):
             u, status_val, status, solve_time, iterations = self._solve(
                 tier.hard, tier.hard_q, tier.hard_lower, tier.hard_Ax, c.refine_eps
             )
@@ -681,8 +684,8 @@ class SafetyFilter:
             # The speed rows are hard, but OSQP meets them only to its tolerance: scale u back
             # into the speed polygon (it contains 0, so the scaled command is inside).
             u0, u1 = u.tolist()
-            reach = max([-(x * u0 + y * u1) for x, y in zip(ax[screenable:], ay[screenable:])])
-            limit = -b[screenable]
+            reach = max([-(x * u0 + y * u1) for x, y in zip(speed_ax, speed_ay)])
+            limit = -speed_b[0]
             if reach > limit:
                 u = u * (limit / reach)
         return self._result(u, u_policy, outcome, _violation(ax, ay, b, *u.tolist()), cap, status, iterations,
@@ -698,19 +701,18 @@ class SafetyFilter:
         threshold = tolerance - (cap * self._speed_shrink + tolerance) / self._speed_shrink
         return [j for j in range(self._speed_start) if b[j] > threshold]
 
-    def _hard_rows_feasible(self, ax, ay, b, kept, cap, ux, uy) -> bool:
-        """Whether some u misses no hard row by more than feasibility_tolerance (exact, in 2-D).
+    def _hard_rows_feasible(self, ax, ay, b, cap, ux, uy) -> bool:
+        """Whether some u misses none of the rows `ax, ay, b` (the speed rows, then those _kept_rows
+        keeps) by more than feasibility_tolerance (exact, in 2-D).
 
-        The rows left out by _kept_rows hold everywhere in the relaxed speed polygon, so the speed
-        rows and the kept ones decide. The search starts at the speed polygon's vertex along
-        u_policy, which no relaxed speed row cuts off (feasibility_2d.rows_feasible).
+        The rows left out by _kept_rows hold everywhere in the relaxed speed polygon, so these
+        decide. The search starts at the speed polygon's vertex along u_policy, which no relaxed
+        speed row cuts off (feasibility_2d.rows_feasible).
         """
         tolerance = self.config.feasibility_tolerance
-        rows = range(self._speed_start, self._num_rows)
         cos, sin = _unit(ux, uy)  # the speed polygon's vertex direction (_turned)
-        order = list(itertools.chain(rows, kept))
-        return rows_feasible([ax[j] for j in order], [ay[j] for j in order], [b[j] - tolerance for j in order],
-                             (cap * cos, cap * sin), self.config.speed_polygon_sides, (cos, sin))
+        return rows_feasible(ax, ay, [bj - tolerance for bj in b], (cap * cos, cap * sin),
+                             self.config.speed_polygon_sides, (cos, sin))
 
     def _solve(self, problem, q, l, Ax, refine_eps: float | None):
         """update + solve; a second pass to `refine_eps` (None: none) when polishing missed the active set.

@@ -353,7 +353,7 @@ def _soft_reference(rows, u_policy, config) -> np.ndarray:
     contact rows, speed rows hard), built densely from scratch and solved tightly: an independent
     check of the filter's sized, screened problems and their slack coefficients."""
     import osqp
-    import scipy.sparse as sparse
+    from scipy import sparse
 
     used = rows.b > -1e29
     nc, kc = rows.num_collision, rows.num_contact
@@ -414,8 +414,9 @@ def test_the_feasibility_test_decides_at_the_tolerance():
             if tolerance <= 0.0:
                 continue
             f.config.feasibility_tolerance = tolerance
-            kept = f._kept_rows(b, rows.speed_cap_mps)
-            assert f._hard_rows_feasible(ax, ay, b, kept, rows.speed_cap_mps, ux, uy) is expected
+            order = list(range(f._speed_start, len(b))) + f._kept_rows(b, rows.speed_cap_mps)
+            assert f._hard_rows_feasible([ax[j] for j in order], [ay[j] for j in order], [b[j] for j in order],
+                                         rows.speed_cap_mps, ux, uy) is expected
             checked += 1
         f.config.feasibility_tolerance = SafetyFilterConfig.feasibility_tolerance
     assert checked > 50
