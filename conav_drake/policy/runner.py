@@ -44,12 +44,12 @@ class LearnedPolicy:
         obs = {key: torch.as_tensor(observation[key]) for key in self.keys}
         with torch.no_grad():
             out = self.network(obs, self.hidden)
+            action = out.mean
+            if not self.deterministic:
+                action = action + out.log_std.exp() * torch.randn(action.shape, generator=self.generator)
         self.hidden = out.hidden
         self.last_value = out.value.numpy().astype(float)
         self.last_attention = out.attention.numpy().astype(float)
-        action = out.mean
-        if not self.deterministic:
-            action = action + out.log_std.exp() * torch.randn(action.shape, generator=self.generator)
         return action.numpy().astype(float)
 
     def reset(self, done: np.ndarray) -> None:

@@ -78,3 +78,22 @@ def test_a_policy_runs_with_the_observation_it_was_trained_on(tmp_path):
     with pytest.raises(ConfigError, match="patient offset"):
         load_any_policy(str(path), CoNavWorld(scenario_for_variant(ward, "v2"), 1, seed=0))
     assert scenario_for_policy(ward, "orca") is ward
+
+
+def test_the_sampling_policy_draws_around_the_mean():
+    # The sampled action is the mean plus exp(log_std) noise, seeded, and needs no gradients.
+    import numpy as np
+
+    from conav_drake.policy.runner import load_any_policy
+    from conav_drake.world.config import scenario_config
+    from conav_drake.world.world import CoNavWorld
+
+    world = CoNavWorld(scenario_config("circle_crossing", humans=5), 64, seed=0)
+    observation = world.reset()
+    mean = load_any_policy("v1", world)(observation)
+    sampled = load_any_policy("v1", world, deterministic=False)(observation)
+    again = load_any_policy("v1", world, deterministic=False)(observation)
+    np.testing.assert_array_equal(sampled, again)
+    noise = sampled - mean
+    assert 0.1 < noise.std() < 0.3  # the shipped V1's std is about 0.2 m/s per axis
+    assert abs(noise.mean()) < 0.1
