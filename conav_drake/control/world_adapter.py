@@ -138,7 +138,7 @@ class StopLayer:
         w = self.world
         offset = w.handle_position() - w.patient_position
         d_pr = np.linalg.norm(offset, axis=-1)
-        velocity = limit_speed(np.asarray(actions, dtype=float), w.config.robot.max_speed_mps)  # as the world takes it
+        velocity = limit_speed(np.asarray(actions, dtype=float), w.robot_max_speed[:, None])  # as the world takes it
         decision = self.stop.step(d_pr, actions, growth_rates(offset, velocity))
         self.calls += len(d_pr)
         self.stopped_steps += int(decision.stopped.sum())

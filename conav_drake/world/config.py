@@ -33,11 +33,19 @@ class RobotConfig:
     radius_m: float = BASE_CIRCUMSCRIBED_RADIUS_M
     max_speed_mps: float = 1.0  # Joosse et al.: at most 1 m/s near people
     goal_tolerance_m: float = 0.25  # the paper's text: success when d_goal < 0.25 m
+    # Not in the paper (probability 0: every episode at max_speed_mps). For training a policy that
+    # runs behind the safety filter's speed table: this share of episodes caps the base's speed at
+    # a value drawn from U[slow_speed_mps] for the whole episode, so the policy also learns to arrive
+    # from a slow approach (docs/policy.md, session 9). The policy is not told the cap.
+    slow_episode_probability: float = 0.0
+    slow_speed_mps: tuple[float, float] = (0.4, 0.8)
 
     def __post_init__(self) -> None:
         check_range("radius_m", self.radius_m, 0.05, 2.0)
         check_range("max_speed_mps", self.max_speed_mps, 0.05, 3.0)
         check_range("goal_tolerance_m", self.goal_tolerance_m, 0.01, 3.0)
+        check_range("slow_episode_probability", self.slow_episode_probability, 0.0, 1.0)
+        _check_interval("slow_speed_mps", self.slow_speed_mps, 0.05, self.max_speed_mps)
 
 
 @dataclass(frozen=True)

@@ -65,8 +65,8 @@ def _norm(xy: np.ndarray) -> np.ndarray:
     return np.hypot(xy[..., 0], xy[..., 1])
 
 
-def limit_speed(velocities: np.ndarray, max_speed_mps: float) -> np.ndarray:
-    """(B, 2) velocities scaled down to |v| <= max_speed_mps, as the robot takes a command."""
+def limit_speed(velocities: np.ndarray, max_speed_mps) -> np.ndarray:
+    """(B, 2) velocities scaled down to |v| <= max_speed_mps (a float or (B, 1)), as the robot takes a command."""
     speed = _norm(velocities)[:, None]
     return np.where(speed > max_speed_mps, velocities * (max_speed_mps / np.where(speed > 0, speed, 1.0)), velocities)
 
@@ -114,6 +114,7 @@ class CoNavWorld:
         b, n = num_envs, config.humans
         self.robot_position = np.zeros((b, 2))
         self.robot_velocity = np.zeros((b, 2))
+        self.robot_max_speed = np.full(b, config.robot.max_speed_mps)  # per episode (RobotConfig)
         self.robot_heading = np.zeros(b)
         self.robot_goal = np.zeros((b, 2))
         self.patient_position = np.zeros((b, 2))  # the hands
@@ -171,6 +172,10 @@ class CoNavWorld:
         to_goal = self.robot_goal[rows] - self.robot_position[rows]
         self.robot_heading[rows] = np.arctan2(to_goal[:, 1], to_goal[:, 0])
         self.robot_velocity[rows] = 0.0
+        if config.robot.slow_episode_probability > 0.0:  # draws only then: default streams unchanged
+            slow = self.rng.random(n_rows) < config.robot.slow_episode_probability
+            capped = self.rng.uniform(*config.robot.slow_speed_mps, size=n_rows)
+            self.robot_max_speed[rows] = np.where(slow, capped, config.robot.max_speed_mps)
         self.patient_position[rows] = self.handle_position()[rows]  # the patient holds the handle
         self.patient_velocity[rows] = 0.0
         self.patient_state.reset_rows(rows)
@@ -284,7 +289,7 @@ class CoNavWorld:
         actions = np.asarray(actions, dtype=float)
         if actions.shape != (self.num_envs, 2) or not np.all(np.isfinite(actions)):
             raise ValueError(f"actions: must be finite with shape ({self.num_envs}, 2), got shape {actions.shape}")
-        robot_velocity = limit_speed(actions, config.robot.max_speed_mps)
+        robot_velocity = limit_speed(actions, self.robot_max_speed[:, None])
 
         human_velocity = self.crowd_velocities()
         hands_velocity = patient_velocity(

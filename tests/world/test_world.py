@@ -180,6 +180,32 @@ def test_actions_are_capped_and_checked():
         world.step(np.array([[np.nan, 0.0], [0.0, 0.0]]))
 
 
+
+def test_slow_episodes_cap_the_speed_per_episode():
+    # A share of episodes runs under a per-episode cap drawn from slow_speed_mps; the rest (and every
+    # episode at probability 0, with the default random streams) at max_speed_mps.
+    def speeds(robot: dict, envs: int = 200) -> np.ndarray:
+        config = from_dict(ScenarioConfig, {"humans": 0, "robot": robot, "reward": {"contact_distance_m": 10.0}})
+        world = CoNavWorld(config, envs, seed=3)
+        world.reset()
+        world.step(np.tile([[3.0, 4.0]], (envs, 1)))
+        return np.linalg.norm(world.robot_velocity, axis=1), world.robot_position
+
+    capped, _ = speeds({"slow_episode_probability": 0.5, "slow_speed_mps": [0.4, 0.6]})
+    slow = capped < 1.0 - 1e-9
+    assert 0.35 < slow.mean() < 0.65
+    assert np.all((capped[slow] >= 0.4) & (capped[slow] <= 0.6)) and np.all(capped[~slow] == 1.0)
+    assert capped[slow].std() > 0.03  # drawn, not one value
+    all_slow, _ = speeds({"slow_episode_probability": 1.0, "slow_speed_mps": [0.5, 0.5]})
+    np.testing.assert_allclose(all_slow, 0.5)
+    _, default_position = speeds({})
+    _, zero_position = speeds({"slow_episode_probability": 0.0})
+    np.testing.assert_array_equal(default_position, zero_position)
+    with pytest.raises(ConfigError, match="slow_speed_mps"):
+        from_dict(ScenarioConfig, {"robot": {"slow_speed_mps": [0.8, 0.4]}})
+    with pytest.raises(ConfigError, match="slow_episode_probability"):
+        from_dict(ScenarioConfig, {"robot": {"slow_episode_probability": 1.5}})
+
 def test_config_errors_name_the_field(tmp_path):
     with pytest.raises(ConfigError, match="humans"):
         from_dict(ScenarioConfig, {"humans": -1})
