@@ -55,7 +55,7 @@ class SafetyStop(LeafSystem):
         """d_pr from the robot's pose and the patient estimate (inf when there is none)."""
         return self._contact(context)[0]
 
-    def _contact(self, context) -> tuple[float, float]:
+    def _contact(self, context, command: np.ndarray | None = None) -> tuple[float, float]:
         """d_pr and how fast the base makes it grow with the patient standing: the larger of the rates
         at the base's measured velocity and at the incoming command, which the measured velocity lags
         by the base's time constant (0 without an estimate). The handle moves with the base's linear
@@ -66,7 +66,8 @@ class SafetyStop(LeafSystem):
         if not np.all(np.isfinite(hands)):
             return math.inf, 0.0
         offset = robot[:2] + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0] - hands
-        command = self.get_input_port(0).Eval(context)
+        if command is None:
+            command = self.get_input_port(0).Eval(context)
         rates = growth_rates(np.stack([offset, offset]), np.stack([robot[2:4], command]))
         return float(np.linalg.norm(offset)), float(rates.max())
 
@@ -76,7 +77,7 @@ class SafetyStop(LeafSystem):
         memory = state.get_mutable_discrete_state(self._memory)
         logic.set_memory(memory.get_value())
         command = self.get_input_port(0).Eval(context)
-        distance, growth = self._contact(context)
+        distance, growth = self._contact(context, command)
         decision = logic.step(np.array([distance]), command[None], np.array([growth]))
         state.get_mutable_discrete_state(self._command).set_value(decision.commands[0])
         state.get_mutable_discrete_state(self._stopped).set_value([float(decision.stopped[0])])
