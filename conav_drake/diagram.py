@@ -67,7 +67,10 @@ class CoNavDiagramConfig:
     # with (docs/policy.md). None keeps the scenario's own crowd.react_to_robot (DS-RNN: False).
     crowd_reacts: Optional[bool] = True
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
-    policy: str = "v1"  # straight, orca, v1, v2, dsrnn or a .safetensors checkpoint
+    # straight, orca, v1, v2, dsrnn, v1_deploy or a .safetensors checkpoint. v1_deploy is V1 trained
+    # to arrive under the filter's speed table (docs/policy.md, session 9): with filter and stop on,
+    # 93.5 % success against V1's 88.0 % (5 humans); alone, V1 is the better one.
+    policy: str = "v1_deploy"
     filter: bool = True  # the OSQP safety filter between the policy and the base
     stop: bool = True  # the Fig. 8 safety stop
     # Where the stop acts: at 0.20 m, before the EpisodeMonitor ends the episode at 0.25 m (as the

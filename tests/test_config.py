@@ -79,3 +79,13 @@ def test_the_cli_policy_help_names_every_policy():
 
     listed = {name.strip(" ,") for part in POLICY_HELP.split("(")[1:] for name in part.split(")")[0].split(",")}
     assert listed == set(SCRIPTED_POLICIES) | set(SHIPPED_MODELS)
+
+
+def test_the_ablation_knows_every_shipped_model_and_each_names_its_variant():
+    from conav_drake.control.ablation import LEARNED
+    from conav_drake.policy.runner import SHIPPED_MODELS, policy_variant
+
+    assert set(LEARNED) == set(SHIPPED_MODELS)
+    assert {name: policy_variant(name) for name in SHIPPED_MODELS} == {
+        "v1": "v1", "v2": "v2", "dsrnn": "dsrnn", "v1_deploy": "v1"}
+    assert policy_variant("orca") is None

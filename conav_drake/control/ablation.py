@@ -7,7 +7,7 @@ so all arms face the same episode starts (common random numbers); a cell's resul
 its own settings, never on which worker ran it or in what order, so any pool size, and Ray, give
 the same numbers.
 
-Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
+Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`, `v1_deploy`,
 `dsrnn`, which need a checkpoint (AblationConfig.checkpoints): a learned arm whose checkpoint does
 not exist stops the whole run before any cell starts, with an error naming the policy and the path
 (no partial grid that silently lacks an arm).
@@ -35,7 +35,7 @@ from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 
 SCRIPTED = ("straight", "orca")
-LEARNED = ("v1", "v2", "dsrnn")
+LEARNED = ("v1", "v2", "dsrnn", "v1_deploy")  # policy.runner.SHIPPED_MODELS, without importing torch
 POLICIES = SCRIPTED + ("mpc",) + LEARNED
 SCENARIOS = ("circle_crossing", "hospital_corridor", "ward_crossing")
 # At most this many filter solve times per cell are kept for the histogram.

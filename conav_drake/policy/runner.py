@@ -3,7 +3,7 @@
 `LearnedPolicy` wraps a `CoNavNetwork`: it keeps the recurrent state of B episodes, returns the
 deterministic mean action (as DS-RNN's test does) and keeps the critic's value and the attention
 weights of the last call for logging. `load_any_policy` resolves what a user types after
-`--policy`: a scripted policy's name, a shipped model name (v1, v2, dsrnn: models/policies/) or a
+`--policy`: a scripted policy's name, a shipped model name (v1, v2, dsrnn, v1_deploy: models/policies/) or a
 checkpoint path.
 """
 
@@ -19,7 +19,8 @@ from conav_drake.policy.checkpoint import load_policy
 from conav_drake.policy.network import CoNavNetwork, reset_hidden
 
 SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
-SHIPPED_MODELS = ("v1", "v2", "dsrnn")
+# v1_deploy: V1 fine-tuned to run behind the safety layer (docs/policy.md, session 9).
+SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy")
 
 
 class LearnedPolicy:
@@ -62,8 +63,6 @@ def policy_variant(name_or_path: str) -> str | None:
 
     if name_or_path in SCRIPTED_POLICIES:
         return None
-    if name_or_path in SHIPPED_MODELS:
-        return name_or_path
     from conav_drake.policy.checkpoint import read_metadata
 
     return read_metadata(checkpoint_path(name_or_path))["network"].get("variant")

@@ -1,8 +1,9 @@
-# The learned policies in the safety-layer ablation (issue 6): V1 and the DS-RNN baseline beside
-# the scripted arms, on circle crossing with humans who react to the robot (the crowd the
-# shipped checkpoints were trained with), 200 episodes per cell (20 for the MPC).
+# The learned policies in the safety-layer ablation (issue 6): V1, V1 fine-tuned for the layer
+# (v1_deploy, session 9) and the DS-RNN baseline beside the scripted arms, on circle crossing
+# with humans who react to the robot (the crowd the shipped checkpoints were trained with), 200
+# episodes per cell (20 for the MPC).
 # conav ablate --config configs/ablation/learned.yaml
-policies: [v1, dsrnn, orca, straight, mpc]
+policies: [v1, v1_deploy, dsrnn, orca, straight, mpc]
 filters: ["off", osqp]
 stops: ["off", "on"]
 humans: [5, 10, 17]
@@ -25,5 +26,6 @@ mpc:
   obstacle_margin_m: 0.35
 checkpoints:
   v1: models/policies/v1.safetensors
+  v1_deploy: models/policies/v1_deploy.safetensors
   dsrnn: models/policies/dsrnn.safetensors
 output_dir: runs/ablation_learned
