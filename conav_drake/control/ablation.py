@@ -7,8 +7,8 @@ so all arms face the same episode starts (common random numbers); a cell's resul
 its own settings, never on which worker ran it or in what order, so any pool size, and Ray, give
 the same numbers.
 
-Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`, `v1_deploy`,
-`dsrnn`, which need a checkpoint (AblationConfig.checkpoints): a learned arm whose checkpoint does
+Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
+`dsrnn`, `v1_deploy`, which need a checkpoint (AblationConfig.checkpoints): a learned arm whose checkpoint does
 not exist stops the whole run before any cell starts, with an error naming the policy and the path
 (no partial grid that silently lacks an arm).
 

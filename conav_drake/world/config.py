@@ -36,7 +36,8 @@ class RobotConfig:
     # Not in the paper (probability 0: every episode at max_speed_mps). For training a policy that
     # runs behind the safety filter's speed table: this share of episodes caps the base's speed at
     # a value drawn from U[slow_speed_mps] for the whole episode, so the policy also learns to arrive
-    # from a slow approach (docs/policy.md, session 9). The policy is not told the cap.
+    # from a slow approach (docs/policy.md, session 9). The policy is not told the cap. The fast
+    # world only: the Drake diagram's base always has max_speed_mps.
     slow_episode_probability: float = 0.0
     slow_speed_mps: tuple[float, float] = (0.4, 0.8)
 
