@@ -19,9 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from conav_drake.control.safety_filter import SafetyFilterConfig
-from conav_drake.control.safety_stop import stop_before_contact_loss
-from conav_drake.control.world_adapter import FilterLayer, SafetyStack, StopLayer
+from conav_drake.control.world_adapter import behind_safety_layer
 from conav_drake.evaluate import run_episodes, summarize
 from conav_drake.policy.runner import load_any_policy, scenario_for_policy
 from conav_drake.world.config import scenario_config
@@ -35,8 +33,7 @@ def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, s
     policy = load_any_policy(str(checkpoint), world)
     if safety_filter or stop:
         # As deployed (and as `conav train --filter --stop` trains): the ablation's filter and stop.
-        policy = SafetyStack(policy, FilterLayer(world, SafetyFilterConfig.for_scenario(scenario)) if safety_filter else None,
-                             StopLayer(world, stop_before_contact_loss()) if stop else None)
+        policy = behind_safety_layer(policy, world, scenario, safety_filter, stop)
     return summarize(run_episodes(world, policy, episodes))["metrics"]
 
 

@@ -28,7 +28,14 @@ def add_parser(subparsers) -> None:
                         help="whether humans avoid the robot and patient (overrides crowd.react_to_robot)")
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--batch", type=int, default=64, help="episodes simulated at once (fast engine)")
+    fast = parser.add_argument_group("fast engine")
+    fast.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
+    fast.add_argument("--starts", choices=("batch", "drake"), default="batch",
+                      help="drake: episode k alone in a world seeded seed + k, the starts the Drake engine "
+                           "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused)")
+    fast.add_argument("--safety-layer", action="store_true",
+                      help="the OSQP filter and the safety stop between the policy and the world "
+                           "(the scenario's filter defaults and the ablation's stop at 0.20 m)")
     drake = parser.add_argument_group("drake engine")
     drake.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML")
     drake.add_argument("--no-filter", action="store_true", help="without the OSQP safety filter")
@@ -40,7 +47,9 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
+    import numpy as np
     import torch
+    from tqdm import tqdm
 
     from conav_drake.config import ConfigError, check_range
     from conav_drake.evaluate import format_table, run_drake_episodes, run_episodes, summarize, to_json
@@ -55,6 +64,10 @@ def run(args: argparse.Namespace) -> int:
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config
 
+        if args.starts != "batch" or args.safety_layer:
+            raise ConfigError("--starts and --safety-layer apply to --engine fast only "
+                              "(the Drake engine's layer is on unless --no-filter / --no-stop)")
+
         config = load_diagram_config(
             args.config, policy=args.policy, scenario=args.scenario, humans=args.humans, seed=args.seed,
             patient_model=args.patient, perception=args.perception,
@@ -66,25 +79,40 @@ def run(args: argparse.Namespace) -> int:
         scenario = episode_world(config).config
         batch = 1
     else:
+        from conav_drake.control.world_adapter import behind_safety_layer
         from conav_drake.policy.runner import load_any_policy, scenario_for_policy
         from conav_drake.world.config import scenario_config
         from conav_drake.world.world import CoNavWorld
 
         if args.config or args.no_filter or args.no_stop or args.perception:
             raise ConfigError("--config, --no-filter, --no-stop and --perception apply to --engine drake only "
-                              "(the fast world's filter arms are in `conav ablate`)")
+                              "(the fast engine's layer is --safety-layer; more arms are in `conav ablate`)")
         scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts)
         scenario = scenario_for_policy(scenario, args.policy)
-        world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
-        policy = load_any_policy(args.policy, world)
-        records, extra = run_episodes(world, policy, args.episodes, progress=True), {}
-        batch = world.num_envs
+
+        def policy_for(world):
+            policy = load_any_policy(args.policy, world)
+            return behind_safety_layer(policy, world, scenario) if args.safety_layer else policy
+
+        if args.starts == "drake":
+            per_episode = []
+            for k in tqdm(range(args.episodes), desc="episodes", leave=False):
+                world = CoNavWorld(scenario, 1, seed=args.seed + k)
+                per_episode.append(run_episodes(world, policy_for(world), 1))
+            records = {key: np.concatenate([r[key] for r in per_episode]) for key in per_episode[0]}
+            batch = 1
+        else:
+            world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
+            records = run_episodes(world, policy_for(world), args.episodes, progress=True)
+            batch = world.num_envs
+        extra = {"safety_layer": args.safety_layer, "starts": args.starts}
     summary = summarize(records)
     summary.update(extra)
     # Episode by episode, for paired comparisons of two runs (Drake: seeds seed, seed + 1, ...).
     summary["outcomes"] = [OUTCOME_NAMES[int(code)] for code in records["outcome"]]
     summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=scenario.humans,
-                   humans_min=scenario.humans_min, patient=scenario.patient.model, seed=args.seed, batch=batch)
+                   humans_min=scenario.humans_min, patient=scenario.patient.model,
+                   crowd_reacts=scenario.crowd.react_to_robot, seed=args.seed, batch=batch)
     title = (f"{args.policy} on {args.scenario} ({scenario.humans} humans, {scenario.patient.model} patient, "
              f"seed {args.seed}, engine {args.engine})")
     print(format_table(summary, title))

@@ -22,7 +22,12 @@ import numpy as np
 
 from conav_drake.control.mpc import MpcConfig, MpcController
 from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
-from conav_drake.control.safety_stop import SafetyStop, SafetyStopConfig, growth_rates
+from conav_drake.control.safety_stop import (
+    SafetyStop,
+    SafetyStopConfig,
+    growth_rates,
+    stop_before_contact_loss,
+)
 from conav_drake.control.state import CoNavBatch, CoNavState
 from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 
@@ -205,6 +210,14 @@ class SafetyStack:
         self.policy.reset(done)
         if self.stop_layer is not None:
             self.stop_layer.reset(done)
+
+
+def behind_safety_layer(policy, world, scenario, safety_filter: bool = True, stop: bool = True) -> SafetyStack:
+    """`policy` behind the OSQP filter (the scenario's defaults, `SafetyFilterConfig.for_scenario`)
+    and the safety stop at 0.20 m (`stop_before_contact_loss`), or either alone: the layer
+    `conav evaluate --safety-layer` evaluates with and `scripts/select_checkpoint.py` selects with."""
+    return SafetyStack(policy, FilterLayer(world, SafetyFilterConfig.for_scenario(scenario)) if safety_filter else None,
+                       StopLayer(world, stop_before_contact_loss()) if stop else None)
 
 
 class SafetyLayerEnv:

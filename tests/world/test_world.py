@@ -290,3 +290,25 @@ def test_humans_avoid_the_robot_only_when_they_react(model):
         gaps[react] = closest
     assert gaps[False] < 0.0  # DS-RNN's default: the crowd walks through the robot
     assert gaps[True] > 0.0
+
+
+def test_evaluate_at_the_drake_starts_and_behind_the_safety_layer(tmp_path):
+    # --starts drake: episode k is the one-episode world seeded seed + k (the Drake engine's starts).
+    from conav_drake.evaluate import run_episodes
+    from conav_drake.world.reward import OUTCOME_NAMES
+
+    argv = ["--policy", "straight", "--scenario", "circle_crossing", "--humans", "0", "--episodes", "6", "--seed", "3",
+            "--starts", "drake"]
+    alone = json.loads(_evaluate(tmp_path, "alone", *argv))
+    scenario = scenario_config("circle_crossing", humans=0)
+    expected = []
+    for k in range(6):
+        world = CoNavWorld(scenario, 1, seed=3 + k)
+        expected.append(OUTCOME_NAMES[run_episodes(world, make_policy("straight", world), 1)["outcome"][0]])
+    assert alone["outcomes"] == expected and alone["batch"] == 1 and alone["starts"] == "drake"
+    # The straight policy jumps to 1 m/s and loses the patient; the layer keeps contact.
+    assert "contact_loss" in alone["outcomes"]
+    layered = json.loads(_evaluate(tmp_path, "layer", *argv, "--safety-layer"))
+    assert layered["safety_layer"] and "contact_loss" not in layered["outcomes"]
+    with pytest.raises(ConfigError, match="--engine fast only"):
+        _evaluate(tmp_path, "drake", *argv[:-2], "--engine", "drake", "--safety-layer")
