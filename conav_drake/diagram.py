@@ -182,6 +182,9 @@ def episode_world(config: CoNavDiagramConfig):
     scenario = scenario_config(
         config.scenario, humans=config.humans, patient_model=config.patient_model, crowd_reacts=config.crowd_reacts
     )
+    if scenario.robot.slow_episode_probability > 0.0:
+        raise ConfigError("robot.slow_episode_probability: a training option of the fast world; the "
+                          "diagram's base has one top speed (robot.max_speed_mps), so set it to 0")
     world = CoNavWorld(scenario_for_policy(scenario, config.policy), 1, config.seed)
     world.reset(seed=config.seed)
     return world

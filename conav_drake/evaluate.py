@@ -17,13 +17,14 @@ RATE_KEYS = ("success", "collision_dynamic", "collision_static", "contact_loss",
 EPISODE_KEYS = ("nav_time_s", "path_length_m", "min_human_distance_m", "intimate_share", "mean_jerk_mps3")
 
 
-def run_episodes(world, policy, episodes: int, progress: bool = False) -> dict[str, np.ndarray]:
-    """Runs `episodes` episodes (the first K to start after a reset of `world`); per-episode arrays."""
+def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int | None = None) -> dict[str, np.ndarray]:
+    """Runs `episodes` episodes (the first K to start after a reset of `world`, re-seeded with
+    `seed` when given, as the Drake engine's `episode_world` does); per-episode arrays."""
     from tqdm import tqdm
 
     records = {key: np.full(episodes, np.nan) for key in EPISODE_KEYS}
     outcome = np.full(episodes, RUNNING)
-    obs = world.reset()
+    obs = world.reset(seed=seed)
     first_id = int(world.episode_id.min())  # not 0 when the world was reset before
     bar = tqdm(total=episodes, desc="episodes", disable=not progress, leave=False)
     while np.any(outcome == RUNNING):

@@ -194,3 +194,12 @@ def test_the_detector_crop_and_folding_are_checked_config_fields():
         make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3, detector_crop_x_m=1.0), log=False)
     built = make_conav_diagram(CoNavDiagramConfig(policy="straight", humans=3), log=False)
     assert built.systems["leg_detector"]._detector.grid.shape == (48, 48)
+
+
+def test_the_diagram_refuses_the_fast_worlds_slow_training_episodes():
+    from conav_drake.diagram import CoNavDiagramConfig, episode_world
+    from conav_drake.world.config import SCENARIO_DIR
+
+    slow = str(SCENARIO_DIR / "circle_crossing_slow_episodes.yaml")
+    with pytest.raises(ConfigError, match="slow_episode_probability"):
+        episode_world(CoNavDiagramConfig(scenario=slow))

@@ -1,6 +1,7 @@
 """`conav evaluate`: run a robot policy for K episodes and print the paper-style metrics table.
 
-`--engine fast` runs the batched fast world; `--engine drake` runs the same scenario's episodes
+`--engine fast` runs the batched fast world (or, with `--starts drake`, each episode from the
+Drake engine's start, for paired comparisons); `--engine drake` runs the same scenario's episodes
 in the full Drake diagram (lidars, perception chain, filter, stop), with the same metrics and
 JSON, plus the diagram's own figures (filter intervention rate, real-time factor, tick latency).
 """
@@ -32,7 +33,8 @@ def add_parser(subparsers) -> None:
     fast.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
     fast.add_argument("--starts", choices=("batch", "drake"), default="batch",
                       help="drake: episode k alone in a world seeded seed + k, the starts the Drake engine "
-                           "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused)")
+                           "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused; "
+                           "without --crowd-reacts the crowd reacts, as the Drake engine's default)")
     fast.add_argument("--safety-layer", action="store_true",
                       help="the OSQP filter and the safety stop between the policy and the world "
                            "(the scenario's filter defaults and the ablation's stop at 0.20 m)")
@@ -87,6 +89,10 @@ def run(args: argparse.Namespace) -> int:
         if args.config or args.no_filter or args.no_stop or args.perception:
             raise ConfigError("--config, --no-filter, --no-stop and --perception apply to --engine drake only "
                               "(the fast engine's layer is --safety-layer; more arms are in `conav ablate`)")
+        if args.starts == "drake" and crowd_reacts is None:
+            from conav_drake.diagram import CoNavDiagramConfig
+
+            crowd_reacts = CoNavDiagramConfig.crowd_reacts  # the Drake engine's crowd, not the scenario's
         scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts)
         scenario = scenario_for_policy(scenario, args.policy)
 
@@ -98,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             per_episode = []
             for k in tqdm(range(args.episodes), desc="episodes", leave=False):
                 world = CoNavWorld(scenario, 1, seed=args.seed + k)
-                per_episode.append(run_episodes(world, policy_for(world), 1))
+                per_episode.append(run_episodes(world, policy_for(world), 1, seed=args.seed + k))
             records = {key: np.concatenate([r[key] for r in per_episode]) for key in per_episode[0]}
             batch = 1
         else:

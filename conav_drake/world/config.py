@@ -46,7 +46,8 @@ class RobotConfig:
         check_range("max_speed_mps", self.max_speed_mps, 0.05, 3.0)
         check_range("goal_tolerance_m", self.goal_tolerance_m, 0.01, 3.0)
         check_range("slow_episode_probability", self.slow_episode_probability, 0.0, 1.0)
-        _check_interval("slow_speed_mps", self.slow_speed_mps, 0.05, self.max_speed_mps)
+        if self.slow_episode_probability > 0.0:
+            _check_interval("slow_speed_mps", self.slow_speed_mps, 0.05, self.max_speed_mps)
 
 
 @dataclass(frozen=True)

@@ -184,12 +184,15 @@ def test_actions_are_capped_and_checked():
 def test_slow_episodes_cap_the_speed_per_episode():
     # A share of episodes runs under a per-episode cap drawn from slow_speed_mps; the rest (and every
     # episode at probability 0, with the default random streams) at max_speed_mps.
-    def speeds(robot: dict, envs: int = 200) -> np.ndarray:
+    def speeds(robot: dict, envs: int = 200) -> tuple[np.ndarray, np.ndarray]:
         config = from_dict(ScenarioConfig, {"humans": 0, "robot": robot, "reward": {"contact_distance_m": 10.0}})
         world = CoNavWorld(config, envs, seed=3)
         world.reset()
         world.step(np.tile([[3.0, 4.0]], (envs, 1)))
-        return np.linalg.norm(world.robot_velocity, axis=1), world.robot_position
+        first = np.linalg.norm(world.robot_velocity, axis=1)
+        world.step(np.tile([[3.0, 4.0]], (envs, 1)))
+        np.testing.assert_array_equal(np.linalg.norm(world.robot_velocity, axis=1), first)  # kept over the episode
+        return first, world.robot_position
 
     capped, _ = speeds({"slow_episode_probability": 0.5, "slow_speed_mps": [0.4, 0.6]})
     slow = capped < 1.0 - 1e-9
@@ -198,11 +201,20 @@ def test_slow_episodes_cap_the_speed_per_episode():
     assert capped[slow].std() > 0.03  # drawn, not one value
     all_slow, _ = speeds({"slow_episode_probability": 1.0, "slow_speed_mps": [0.5, 0.5]})
     np.testing.assert_allclose(all_slow, 0.5)
-    _, default_position = speeds({})
-    _, zero_position = speeds({"slow_episode_probability": 0.0})
-    np.testing.assert_array_equal(default_position, zero_position)
+    # Off (the default), the world draws exactly what it drew before the option existed (values
+    # recorded with commit 50f0b48's code).
+    world = CoNavWorld(from_dict(ScenarioConfig, {"humans": 3, "reward": {"contact_distance_m": 10.0}}), 4, seed=3)
+    world.reset()
+    for _ in range(3):
+        world.step(np.tile([[0.6, 0.8]], (4, 1)))
+    np.testing.assert_allclose(world.robot_position, [[-4.52221, -2.558274], [-3.299336, -3.620366],
+                                                      [6.214015, -4.582151], [3.335893, 4.14062]], atol=1e-6)
+    np.testing.assert_allclose(world.human_position[:, 0], [[-5.094976, 0.540292], [1.732849, -5.216152],
+                                                            [5.148852, 0.641665], [-5.239619, 0.51597]], atol=1e-6)
+    # A lower top speed needs no slow_speed_mps of its own while slow episodes are off.
+    assert from_dict(ScenarioConfig, {"robot": {"max_speed_mps": 0.6}}).robot.max_speed_mps == 0.6
     with pytest.raises(ConfigError, match="slow_speed_mps"):
-        from_dict(ScenarioConfig, {"robot": {"slow_speed_mps": [0.8, 0.4]}})
+        from_dict(ScenarioConfig, {"robot": {"slow_episode_probability": 0.5, "slow_speed_mps": [0.8, 0.4]}})
     with pytest.raises(ConfigError, match="slow_episode_probability"):
         from_dict(ScenarioConfig, {"robot": {"slow_episode_probability": 1.5}})
 
@@ -308,6 +320,27 @@ def test_evaluate_at_the_drake_starts_and_behind_the_safety_layer(tmp_path):
     assert alone["outcomes"] == expected and alone["batch"] == 1 and alone["starts"] == "drake"
     # The straight policy jumps to 1 m/s and loses the patient; the layer keeps contact.
     assert "contact_loss" in alone["outcomes"]
+    # The starts are episode_world's (the Drake engine's) also where furniture takes random draws.
+    from conav_drake.diagram import CoNavDiagramConfig, episode_world
+
+    class FirstObservation:
+        def __init__(self, policy):
+            self.policy, self.first = policy, None
+
+        def __call__(self, observation):
+            self.first = observation["robot_node"][0, :2] if self.first is None else self.first
+            return self.policy(observation)
+
+        def reset(self, done):
+            self.policy.reset(done)
+
+    ward = scenario_config("ward_crossing", humans=2, crowd_reacts=True)
+    for seed in (4, 5):
+        drake = episode_world(CoNavDiagramConfig(scenario="ward_crossing", humans=2, seed=seed, policy="straight"))
+        world = CoNavWorld(ward, 1, seed=seed)
+        recorder = FirstObservation(make_policy("straight", world))
+        run_episodes(world, recorder, 1, seed=seed)
+        np.testing.assert_allclose(recorder.first, drake.robot_position[0], atol=1e-5)  # the node is float32
     layered = json.loads(_evaluate(tmp_path, "layer", *argv, "--safety-layer"))
     assert layered["safety_layer"] and "contact_loss" not in layered["outcomes"]
     with pytest.raises(ConfigError, match="--engine fast only"):
