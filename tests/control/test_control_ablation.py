@@ -115,6 +115,20 @@ def test_the_stop_layer_looks_ahead_along_the_command():
     np.testing.assert_array_equal(layer(commands), [[0.0, 0.0], commands[1]])
 
 
+
+def test_the_stop_layer_looks_ahead_at_the_speed_the_episode_allows():
+    # The same 0.8 m/s command passes the 0.15 m threshold over the look-ahead at full speed
+    # (+0.2 m), not in an episode capped at 0.4 m/s (+0.1 m), as the world would move the base.
+    world = CoNavWorld(scenario_config("circle_crossing", humans=0), 2, seed=2)
+    world.reset()
+    world.robot_max_speed[:] = [1.0, 0.4]
+    world.patient_position[:] = world.handle_position() - np.array([0.1, 0.0])
+    offset = world.handle_position() - world.patient_position
+    away = offset / np.linalg.norm(offset, axis=1, keepdims=True)
+    layer = StopLayer(world, SafetyStopConfig(stop_distance_m=0.25, resume_distance_m=0.1, lookahead_s=0.25))
+    commands = 0.8 * away
+    np.testing.assert_array_equal(layer(commands), [[0.0, 0.0], commands[1]])
+
 def test_ray_tasks_give_the_same_numbers_as_one_process():
     pytest.importorskip("ray")
     config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "filters": ["osqp"]})
