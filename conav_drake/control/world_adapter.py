@@ -138,12 +138,10 @@ class StopLayer:
         self.stopped_steps = 0
 
     def __call__(self, actions: np.ndarray) -> np.ndarray:
-        from conav_drake.world.world import limit_speed
-
         w = self.world
         offset = w.handle_position() - w.patient_position
         d_pr = np.linalg.norm(offset, axis=-1)
-        velocity = limit_speed(np.asarray(actions, dtype=float), w.robot_max_speed[:, None])  # as the world takes it
+        velocity = w.executed_velocity(actions)
         decision = self.stop.step(d_pr, actions, growth_rates(offset, velocity))
         self.calls += len(d_pr)
         self.stopped_steps += int(decision.stopped.sum())

@@ -280,6 +280,11 @@ class CoNavWorld:
         self.human_goal[rows[found], cols[found]] = candidates[found, first[found]]
 
     # -------------------------------------------------------------------------------------- step
+    def executed_velocity(self, actions: np.ndarray) -> np.ndarray:
+        """(B, 2) the base's velocity for commands `actions`: each scaled down to its episode's top
+        speed (RobotConfig.max_speed_mps, or a slow episode's cap)."""
+        return limit_speed(np.asarray(actions, dtype=float), self.robot_max_speed[:, None])
+
     def step(self, actions: np.ndarray):
         """Advances every episode by dt; returns (obs, reward, terminated, truncated, info)."""
         if self._needs_reset:
@@ -289,7 +294,7 @@ class CoNavWorld:
         actions = np.asarray(actions, dtype=float)
         if actions.shape != (self.num_envs, 2) or not np.all(np.isfinite(actions)):
             raise ValueError(f"actions: must be finite with shape ({self.num_envs}, 2), got shape {actions.shape}")
-        robot_velocity = limit_speed(actions, self.robot_max_speed[:, None])
+        robot_velocity = self.executed_velocity(actions)
 
         human_velocity = self.crowd_velocities()
         hands_velocity = patient_velocity(
