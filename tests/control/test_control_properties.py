@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from conav_drake.control.exact_qp import solve_2d_qp
@@ -46,8 +46,21 @@ def scenes(draw):
     return state, u_policy
 
 
+# Found by hypothesis on a fresh clone: the robot's disc inside an obstacle's margin, whose row
+# asks 1.00004 m/s away from it under a 1 m/s cap. Infeasible by 4e-5, less than the filter's
+# feasibility_tolerance, so "optimal" within that tolerance is the documented answer.
+BARELY_INFEASIBLE = (
+    CoNavState(robot_position=[0.0, 0.0], robot_heading=0.0, robot_radius=0.5000950196149172,
+               human_positions=np.zeros((1, 2)), human_velocities=np.zeros((1, 2)), human_radii=np.array([0.25]),
+               human_mask=np.array([False]), obstacle_points=np.array([[0.0, 0.05007798]]),
+               obstacle_segments=np.zeros((0, 2, 2)), handle_in_base=np.array([-6.39990514e-01, 1.09965574e-16])),
+    np.array([0.0, 0.0]),
+)
+
+
 @PROPERTY_SETTINGS
 @given(scenes())
+@example(scene=BARELY_INFEASIBLE)
 def test_feasible_hard_constraints_are_met_within_1e4_and_infeasible_ones_are_flagged(scene):
     state, u_policy = scene
     result = FILTER.filter(state, u_policy)  # never raises on finite input
@@ -60,6 +73,12 @@ def test_feasible_hard_constraints_are_met_within_1e4_and_infeasible_ones_are_fl
         assert rows.violation(result.u) <= 1e-4
         # Optimal too: no more than 1e-4 worse than the exact optimum.
         assert np.sum((result.u - u_policy) ** 2) <= np.sum((exact.u - u_policy) ** 2) + 1e-4
+    elif result.outcome in ("pass", "optimal"):
+        # Infeasible exactly, but not beyond the tolerance that "optimal" allows: the rows then
+        # hold within it (the filter's contract); any worse and the filter must fall back.
+        tolerance = FILTER.config.feasibility_tolerance
+        assert solve_2d_qp(u_policy, rows.a, rows.b - tolerance).feasible
+        assert rows.violation(result.u) <= tolerance
     else:
         assert result.fallback and result.outcome in ("relaxed", "brake")
     assert np.linalg.norm(result.u) <= rows.speed_cap_mps + 1e-4
