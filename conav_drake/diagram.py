@@ -16,6 +16,7 @@ it) and embeds Drake's MultibodyPlantConfig and SimulatorConfig.
 """
 
 
+import copyreg
 import dataclasses
 import math
 import time
@@ -23,7 +24,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
@@ -54,6 +55,16 @@ CHOICES = {
     "detector": ("unet", "classical"),
 }
 STAGE_OFFSET_S = 0.001  # between consecutive pipeline stages within a control tick
+
+
+# Drake's MultibodyPlantConfig and SimulatorConfig do not pickle; a CoNavDiagramConfig embedding
+# them does, as their YAML, so it can travel to a worker process (run_drake_episodes --workers).
+def _drake_config_from_yaml(schema: type, text: str):
+    return yaml_load_typed(schema=schema, data=text)
+
+
+for _schema in (MultibodyPlantConfig, SimulatorConfig):
+    copyreg.pickle(_schema, lambda config: (_drake_config_from_yaml, (type(config), yaml_dump_typed(config))))
 
 
 @dataclasses.dataclass

@@ -149,19 +149,19 @@ def drake_episode_record(result: dict) -> dict:
 ESTIMATE_ERROR_KEYS = ("patient_position_rmse_m", "gait_velocity_rmse_mps", "patient_along_track_error_m")
 
 
-def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[dict[str, np.ndarray], dict]:
-    """Runs Drake episodes with seeds config.seed .. config.seed + K - 1.
+def run_drake_episodes(config, episodes: int, progress: bool = False, workers: int = 1) -> tuple[dict[str, np.ndarray], dict]:
+    """Runs Drake episodes with seeds config.seed .. config.seed + K - 1, in `workers` processes.
 
     Returns per-episode arrays (as `run_episodes`) and diagram-only figures: the filter's
     intervention rate per tick, the real-time factor, the per-stage tick latency p99 (ms) and the
     in-loop patient estimate's errors (episode means of run_episode's RMSEs and along-track error;
-    NaN where nothing was tracked or the perception is the ground truth's).
+    NaN where nothing was tracked or the perception is the ground truth's). Each episode depends
+    only on its seed, so the outcomes do not depend on `workers`; the timings are each process's
+    own, measured while the other workers load the machine.
     """
-    import dataclasses
-
     from tqdm import tqdm
 
-    from conav_drake.diagram import run_episode
+    from conav_drake.parallel import process_map
 
     records = {key: np.full(episodes, np.nan) for key in EPISODE_KEYS}
     records["outcome"] = np.full(episodes, RUNNING)
@@ -169,11 +169,12 @@ def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[d
     sim_time = wall_time = 0.0
     latencies: dict[str, list[float]] = {}
     estimate_errors = {key: [] for key in ESTIMATE_ERROR_KEYS}
-    for k in tqdm(range(episodes), desc="drake episodes", disable=not progress, leave=False):
-        result = run_episode(dataclasses.replace(config, seed=config.seed + k))
-        for key, value in drake_episode_record(result).items():
+    tasks = ((config, k) for k in range(episodes))
+    outcomes = process_map(_drake_episode, tasks, workers)
+    for k, (record, metrics) in enumerate(tqdm(outcomes, total=episodes, desc="drake episodes",
+                                               disable=not progress, leave=False)):
+        for key, value in record.items():
             records[key][k] = value
-        metrics = result["metrics"]
         interventions += metrics["filter_interventions"]
         ticks += metrics["steps"]
         sim_time += metrics["simulated_time_s"]
@@ -189,3 +190,22 @@ def run_drake_episodes(config, episodes: int, progress: bool = False) -> tuple[d
         **{key: mean_interval(np.array(values))[0] for key, values in estimate_errors.items()},
     }
     return records, extra
+
+
+_POOLED_METRICS = ("filter_interventions", "steps", "simulated_time_s", "wall_time_s", "tick_latency_ms",
+                   *ESTIMATE_ERROR_KEYS)
+
+
+def _drake_episode(task) -> tuple[dict, dict]:
+    """Episode k of a CoNavDiagramConfig, task = (config, k): its record and the metrics
+    run_drake_episodes pools (plain data, so a worker process can send them back)."""
+    import dataclasses
+
+    import torch
+
+    from conav_drake.diagram import run_episode
+
+    torch.set_num_threads(1)  # small networks: one thread each, the workers are the parallelism
+    config, k = task
+    result = run_episode(dataclasses.replace(config, seed=config.seed + k))
+    return drake_episode_record(result), {key: result["metrics"][key] for key in _POOLED_METRICS}

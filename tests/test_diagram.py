@@ -168,6 +168,34 @@ def test_evaluate_drake_engine_json(tmp_path):
     assert summary["patient_position_rmse_m"] == summary["patient_along_track_error_m"] == 0.0
 
 
+def test_drake_episodes_in_worker_processes_match_one_process(tmp_path, capsys):
+    # Each episode depends only on its seed: two spawned workers give the one process's episodes.
+    runs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}.json"
+        assert main(["evaluate", "--engine", "drake", "--policy", "orca", "--scenario", "circle_crossing",
+                     "--humans", "3", "--episodes", "2", "--seed", "4", "--perception", "ground_truth",
+                     "--workers", str(workers), "--json", str(out)]) == 0
+        runs[workers] = json.loads(out.read_text())
+    for key in ("outcomes", "metrics", "intervention_rate"):
+        assert runs[1][key] == runs[2][key]
+    assert main(["evaluate", "--engine", "drake", "--policy", "orca", "--scenario", "circle_crossing",
+                 "--workers", "0"]) == 2
+    assert "workers: must be in [1, 256], got 0" in capsys.readouterr().err
+
+
+def test_the_diagram_config_pickles_with_its_drake_parts():
+    import pickle
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    config = load_diagram_config("configs/diagram/per_tick_stop.yaml", seed=7)  # stop_period_s None
+    config = dataclasses.replace(config, plant=type(config.plant)(time_step=0.02))
+    copy = pickle.loads(pickle.dumps(config))
+    assert copy.stop_period_s is None and copy.seed == 7 and copy.plant.time_step == 0.02
+    assert yaml_dump_typed(copy) == yaml_dump_typed(config)
+
+
 def test_the_in_loop_estimate_error_is_measured_and_the_held_estimate_lags():
     # V1 walks its patient; the EKF's estimate, held at the scan, is read up to 0.1 s later.
     held, carried = (run_episode(CoNavDiagramConfig(policy="v1", humans=2, seed=1000, ekf_predict_to_output_time=p))["metrics"]

@@ -43,6 +43,10 @@ def add_parser(subparsers) -> None:
     drake.add_argument("--no-filter", action="store_true", help="without the OSQP safety filter")
     drake.add_argument("--no-stop", action="store_true", help="without the safety stop")
     drake.add_argument("--perception", choices=("ekf", "ground_truth"), default=None)
+    drake.add_argument("--workers", type=int, default=1,
+                       help="episodes run in this many processes (each episode depends only on its seed, so the "
+                            "outcomes are the same for any number; the real-time factor and latencies are then "
+                            "measured with the workers loading the machine)")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
     parser.set_defaults(func=run)
 
@@ -60,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     check_range("episodes", args.episodes, 1, 10**7)
     check_range("batch", args.batch, 1, 4096)
+    check_range("workers", args.workers, 1, 256)
     if args.humans is not None and args.humans < 0:
         raise ConfigError(f"humans: must be >= 0, got {args.humans}")
     crowd_reacts = optional_yes(args.crowd_reacts)
@@ -76,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
             crowd_reacts=crowd_reacts,
             filter=False if args.no_filter else None, stop=False if args.no_stop else None,
         )
-        records, figures = run_drake_episodes(config, args.episodes, progress=True)
+        records, figures = run_drake_episodes(config, args.episodes, progress=True, workers=args.workers)
         extra = dict(figures, filter=config.filter, stop=config.stop, perception=config.perception)
         scenario = episode_world(config).config
         batch = 1
@@ -86,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
         from conav_drake.world.config import scenario_config
         from conav_drake.world.world import CoNavWorld
 
-        if args.config or args.no_filter or args.no_stop or args.perception:
-            raise ConfigError("--config, --no-filter, --no-stop and --perception apply to --engine drake only "
+        if args.config or args.no_filter or args.no_stop or args.perception or args.workers != 1:
+            raise ConfigError("--config, --no-filter, --no-stop, --perception and --workers apply to --engine drake only "
                               "(the fast engine's layer is --safety-layer; more arms are in `conav ablate`)")
         if args.starts == "drake" and crowd_reacts is None:
             from conav_drake.diagram import CoNavDiagramConfig

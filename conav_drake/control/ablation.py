@@ -229,16 +229,12 @@ def run_grid(config: AblationConfig, progress: bool = True, ray_address: str | N
     try:
         if ray_address is not None:
             _run_on_ray(config, cells, ray_address, collect)
-        elif config.workers == 1:
-            for cell in cells:
-                collect(run_cell(config, cell))
         else:
-            import multiprocessing
+            from conav_drake.parallel import process_map
 
-            # spawn: workers start clean (no forked OSQP/CasADi/torch state); cells are independent.
-            with multiprocessing.get_context("spawn").Pool(config.workers) as pool:
-                for output in pool.imap_unordered(_run_cell_star, ((config, cell) for cell in cells)):
-                    collect(output)
+            for output in process_map(_run_cell_star, ((config, cell) for cell in cells), config.workers,
+                                      ordered=False):
+                collect(output)
     finally:
         bar.close()
     return [results[cell] for cell in cells]
