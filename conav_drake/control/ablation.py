@@ -8,9 +8,16 @@ its own settings, never on which worker ran it or in what order, so any pool siz
 the same numbers.
 
 Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
-`dsrnn`, `v1_deploy`, which need a checkpoint (AblationConfig.checkpoints): a learned arm whose checkpoint does
-not exist stops the whole run before any cell starts, with an error naming the policy and the path
-(no partial grid that silently lacks an arm).
+`dsrnn`, `v1_deploy`: the shipped models (models/policies/, found from any working directory), or
+the checkpoints AblationConfig.checkpoints names. A learned arm whose checkpoint does not exist
+stops the whole run before any cell starts, with an error naming the policy and the path (no
+partial grid that silently lacks an arm).
+
+Static margins: the fast world ends an episode as a static collision at reward.static_distance_m
+(0.3 m, Eq. 6), so a filter or MPC whose obstacle_margin_m is not above it would steer the robot
+into that range. The defaults here are 0.35 m (the scenarios' 0.3 m plus SafetyFilterConfig's
+0.05 m, as SafetyFilterConfig.for_scenario), and a grid whose margins are not above a scenario's
+static distance, or whose filter tick differs from the scenario's, stops before any cell starts.
 
 The stop arm stops at stop.stop_distance_m (0.20 m by default here, not the paper's 0.25 m): the
 fast world ends an episode as a contact loss the moment d_pr exceeds 0.25 m, so a stop at exactly
@@ -33,13 +40,16 @@ from conav_drake.config import ConfigError, check_range, to_dict
 from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
+from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 
 SCRIPTED = ("straight", "orca")
-LEARNED = ("v1", "v2", "dsrnn", "v1_deploy")  # policy.runner.SHIPPED_MODELS, without importing torch
+LEARNED = SHIPPED_MODELS
 POLICIES = SCRIPTED + ("mpc",) + LEARNED
 SCENARIOS = ("circle_crossing", "hospital_corridor", "ward_crossing")
 # At most this many filter solve times per cell are kept for the histogram.
 _SOLVE_TIME_SAMPLES = 20_000
+# The scenarios' static-collision distance (0.3 m) plus the filter's 0.05 m obstacle margin.
+_STATIC_MARGIN_M = 0.35
 
 
 @dataclasses.dataclass
@@ -60,13 +70,13 @@ class AblationConfig:
     # Overrides every scenario's crowd.react_to_robot (None: the scenario's own, DS-RNN's False).
     crowd_reacts: bool | None = None
     filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
-        default_factory=lambda: {"osqp": SafetyFilterConfig()}
+        default_factory=lambda: {"osqp": SafetyFilterConfig(obstacle_margin_m=_STATIC_MARGIN_M)}
     )
     stop: SafetyStopConfig = dataclasses.field(default_factory=stop_before_contact_loss)
-    mpc: MpcConfig = dataclasses.field(default_factory=MpcConfig)
-    checkpoints: dict[str, str] = dataclasses.field(
-        default_factory=lambda: {name: f"models/policies/{name}.safetensors" for name in LEARNED}
-    )
+    mpc: MpcConfig = dataclasses.field(default_factory=lambda: MpcConfig(obstacle_margin_m=_STATIC_MARGIN_M))
+    # A checkpoint path per learned policy (relative paths from the working directory); a learned
+    # policy not listed runs its shipped model.
+    checkpoints: dict[str, str] = dataclasses.field(default_factory=dict)
     output_dir: str = "runs/ablation"
 
     def __post_init__(self) -> None:
@@ -94,16 +104,46 @@ class AblationConfig:
         check_range("batch", self.batch, 1, 4096)
         check_range("workers", self.workers, 1, 256)
 
+        for name in self.checkpoints:
+            if name not in LEARNED:
+                raise ConfigError(f"checkpoints: {name!r} is not one of {list(LEARNED)}")
+
+    def checkpoint_of(self, policy: str) -> Path:
+        """The checkpoint the learned `policy` runs: the one `checkpoints` names, else the shipped model."""
+        return Path(self.checkpoints[policy]) if policy in self.checkpoints else shipped_checkpoint(policy)
+
     def check_checkpoints(self) -> None:
         """Raises ConfigError for a learned policy in `policies` whose checkpoint file is missing."""
         for name in self.policies:
-            if name in LEARNED:
-                path = self.checkpoints.get(name)
-                if path is None or not Path(path).is_file():
+            if name in LEARNED and not self.checkpoint_of(name).is_file():
+                raise ConfigError(
+                    f"policies: the checkpoint for {name!r} does not exist yet ({self.checkpoint_of(name)}); "
+                    f"train it (conav train) or remove {name!r} from policies"
+                )
+
+    def check_scenarios(self) -> None:
+        """Raises ConfigError where a filter variant or the MPC would let the robot into a scenario's
+        static-collision distance, or a filter variant's tick is not the scenario's."""
+        from conav_drake.world.config import scenario_config
+
+        for name in self.scenarios:
+            scenario = scenario_config(name)
+            static = scenario.reward.static_distance_m
+            margins = [(f"filter_variants.{key}", variant) for key, variant in self.filter_variants.items()
+                       if key in self.filters]
+            if "mpc" in self.policies:
+                margins.append(("mpc", self.mpc))
+            for field, config in margins:
+                if config.obstacle_margin_m <= static:
                     raise ConfigError(
-                        f"policies: the checkpoint for {name!r} does not exist yet ({path}); train it "
-                        f"(conav train) or remove {name!r} from policies"
+                        f"{field}.obstacle_margin_m: {config.obstacle_margin_m} m is not above {name}'s static "
+                        f"collision distance (reward.static_distance_m = {static} m), so it would steer the robot "
+                        f"into a static collision; use e.g. {static + 0.05:g}"
                     )
+            for key, variant in self.filter_variants.items():
+                if key in self.filters and not math.isclose(variant.dt_s, scenario.dt_s):
+                    raise ConfigError(f"filter_variants.{key}.dt_s: {variant.dt_s} s is not {name}'s control tick "
+                                      f"({scenario.dt_s} s)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,12 +208,12 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     start = time.perf_counter()
     scenario = scenario_config(cell.scenario, humans=cell.humans, crowd_reacts=config.crowd_reacts)
     if cell.policy in LEARNED:
-        scenario = scenario_for_policy(scenario, config.checkpoints[cell.policy])
+        scenario = scenario_for_policy(scenario, str(config.checkpoint_of(cell.policy)))
     world = CoNavWorld(scenario, min(config.batch, cell.episodes), seed=config.seed)
     if cell.policy == "mpc":
         policy = MpcPolicy(world, config.mpc, config.human_source)
     elif cell.policy in LEARNED:
-        policy = CheckpointPolicy(config.checkpoints[cell.policy], world.num_envs, scenario.humans)
+        policy = CheckpointPolicy(config.checkpoint_of(cell.policy), world.num_envs, scenario.humans)
     else:
         policy = make_policy(cell.policy, world)
     filter_layer = None
@@ -216,6 +256,7 @@ def run_grid(config: AblationConfig, progress: bool = True, ray_address: str | N
     from tqdm import tqdm
 
     config.check_checkpoints()
+    config.check_scenarios()
     cells = cells_of(config)
     bar = tqdm(total=sum(c.episodes for c in cells), desc="ablation episodes", unit="ep", disable=not progress)
     results = {}

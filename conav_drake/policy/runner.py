@@ -17,10 +17,8 @@ import torch
 from conav_drake.config import ConfigError
 from conav_drake.policy.checkpoint import load_policy
 from conav_drake.policy.network import CoNavNetwork, reset_hidden
+from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 
-SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
-# v1_deploy: V1 fine-tuned to run behind the safety layer (docs/policy.md, session 9).
-SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy")
 
 
 class LearnedPolicy:
@@ -102,15 +100,17 @@ def scenario_for_policy(scenario, name_or_path: str):
 def checkpoint_path(name_or_path: str) -> Path:
     """The checkpoint a `--policy` value names: a shipped model or a file path."""
     if name_or_path in SHIPPED_MODELS:
-        path = SHIPPED_POLICIES_DIR / f"{name_or_path}.safetensors"
+        path = shipped_checkpoint(name_or_path)
         if not path.is_file():
             raise ConfigError(f"policy: no shipped {name_or_path} checkpoint at {path} (train one with `conav train`)")
         return path
     path = Path(name_or_path)
     if path.suffix != ".safetensors":
+        from conav_drake.world.policies import SCRIPTED_POLICIES
+
         raise ConfigError(
-            f"policy: {name_or_path!r} is neither a scripted policy, one of {list(SHIPPED_MODELS)}, "
-            "nor a .safetensors checkpoint"
+            f"policy: {name_or_path!r} is neither a scripted policy {list(SCRIPTED_POLICIES)}, a shipped model "
+            f"{list(SHIPPED_MODELS)}, nor a .safetensors checkpoint"
         )
     return path
 

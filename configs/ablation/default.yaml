@@ -1,7 +1,9 @@
 # The full safety-layer ablation of issue 6: conav ablate --config configs/ablation/default.yaml
-# Learned arms (v1, v2, dsrnn) can be added to `policies` once their checkpoints exist at the
-# paths under `checkpoints`; until then listing one stops the run with an error naming the path.
-policies: [straight, orca, mpc]
+# The learned arms run the shipped models (models/policies/); a `checkpoints:` block, e.g.
+# `checkpoints: {v1: runs/my_v1/policy.safetensors}`, runs others. The MPC costs ~10 ms per tick:
+# at 500 episodes per cell its 24 cells are most of the run (episodes_per_policy: {mpc: 100}
+# shortens them).
+policies: [v1, v1_deploy, v2, dsrnn, mpc, orca, straight]
 filters: ["off", osqp]
 stops: ["off", "on"]
 humans: [5, 10, 17]
@@ -22,8 +24,4 @@ stop:
   resume_ticks: 1
 mpc:
   obstacle_margin_m: 0.35
-checkpoints:
-  v1: models/policies/v1.safetensors
-  v2: models/policies/v2.safetensors
-  dsrnn: models/policies/dsrnn.safetensors
 output_dir: runs/ablation

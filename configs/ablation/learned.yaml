@@ -24,8 +24,4 @@ stop:
   resume_ticks: 1
 mpc:
   obstacle_margin_m: 0.35
-checkpoints:
-  v1: models/policies/v1.safetensors
-  v1_deploy: models/policies/v1_deploy.safetensors
-  dsrnn: models/policies/dsrnn.safetensors
 output_dir: runs/ablation_learned

@@ -18,6 +18,4 @@ filter_variants:
   osqp_no_speed_table:
     obstacle_margin_m: 0.35
     speed_limits: []
-checkpoints:
-  v1: models/policies/v1.safetensors
 output_dir: runs/ablation_learned_speed_table

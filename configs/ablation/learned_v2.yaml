@@ -23,6 +23,4 @@ stop:
   stop_distance_m: 0.20   # the paper's 0.25 m rule with a 5 cm margin (see control/ablation.py)
   resume_distance_m: 0.15
   resume_ticks: 1
-checkpoints:
-  v2: models/policies/v2.safetensors
 output_dir: runs/ablation_learned_v2

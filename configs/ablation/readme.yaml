@@ -22,8 +22,4 @@ stop:
   resume_ticks: 1
 mpc:
   obstacle_margin_m: 0.35
-checkpoints:
-  v1: models/policies/v1.safetensors
-  v2: models/policies/v2.safetensors
-  dsrnn: models/policies/dsrnn.safetensors
 output_dir: runs/ablation_readme

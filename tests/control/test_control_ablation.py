@@ -36,6 +36,34 @@ def test_missing_checkpoint_of_a_learned_arm_is_an_error_naming_it(tmp_path):
         config.check_checkpoints()
 
 
+def test_learned_arms_run_the_shipped_models_from_any_directory(tmp_path, monkeypatch):
+    from conav_drake.policy.shipped import shipped_checkpoint
+
+    monkeypatch.chdir(tmp_path)
+    config = from_dict(AblationConfig, {**TINY, "policies": ["v1", "dsrnn"], "checkpoints": {"dsrnn": "mine.safetensors"}})
+    assert config.checkpoint_of("v1") == shipped_checkpoint("v1") and config.checkpoint_of("v1").is_file()
+    assert str(config.checkpoint_of("dsrnn")) == "mine.safetensors"  # a listed path: from the working directory
+    with pytest.raises(ConfigError, match="'dsrnn' does not exist yet"):
+        config.check_checkpoints()
+    with pytest.raises(ConfigError, match=r"checkpoints: 'orca' is not one of \['v1'"):
+        from_dict(AblationConfig, {**TINY, "checkpoints": {"orca": "x.safetensors"}})
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [({"filter_variants": {"osqp": {"speed_limits": []}}},
+      r"filter_variants.osqp.obstacle_margin_m: 0.05 m is not above hospital_corridor's static collision distance"),
+     ({"policies": ["mpc"], "mpc": {"obstacle_margin_m": 0.3}}, r"mpc.obstacle_margin_m: 0.3 m is not above"),
+     ({"filter_variants": {"osqp": {"obstacle_margin_m": 0.35, "dt_s": 0.1}}},
+      r"filter_variants.osqp.dt_s: 0.1 s is not hospital_corridor's control tick \(0.25 s\)")],
+)
+def test_a_grid_whose_layer_would_steer_into_furniture_stops_before_it_starts(override, message, capsys):
+    config = from_dict(AblationConfig, {**TINY, "scenarios": ["hospital_corridor"], **override})
+    with pytest.raises(ConfigError, match=message):
+        run_grid(config, progress=False)
+    from_dict(AblationConfig, {**TINY, "scenarios": ["hospital_corridor"]}).check_scenarios()  # the defaults pass
+
+
 @pytest.mark.parametrize(
     "override, field",
     [({"policies": ["teleport"]}, "policies"), ({"filters": ["cbf"]}, "filters"),

@@ -1,0 +1,14 @@
+"""The trained policies shipped in models/policies/ (no torch import: configs check names cheaply)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
+# v1_deploy: V1 fine-tuned to run behind the safety layer (docs/policy.md, session 9).
+SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy")
+
+
+def shipped_checkpoint(name: str) -> Path:
+    """Where the shipped model `name` (one of SHIPPED_MODELS) lies, whatever the working directory."""
+    return SHIPPED_POLICIES_DIR / f"{name}.safetensors"
