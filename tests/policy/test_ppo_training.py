@@ -64,10 +64,31 @@ def test_bad_ppo_config():
         PPOTrainer(env, make_network_for(env, "v1", TINY), PPOConfig(num_envs=4), 100, "/tmp/unused")
 
 
+def _deterministic_return(network, episodes: int = 16) -> float:
+    """Mean return of the network's action mean over fixed episodes of the empty circle crossing."""
+    from conav_drake.policy.runner import LearnedPolicy
+    from conav_drake.world.world import CoNavWorld
+
+    world = CoNavWorld(scenario_config("circle_crossing", humans=0), episodes, seed=123)
+    policy = LearnedPolicy(network, episodes, 0)
+    observation = world.reset(seed=123)
+    total, running = np.zeros(episodes), np.ones(episodes, dtype=bool)
+    while running.any():
+        observation, reward, terminated, truncated, _ = world.step(policy(observation))
+        total += reward * running
+        running &= ~(terminated | truncated)
+        policy.reset(terminated | truncated)
+    return float(total.mean())
+
+
 def test_training_improves_return_on_a_tiny_scenario(tmp_path):
-    # No humans: the robot only has to learn to walk to the goal with the patient.
-    trainer = make_trainer(tmp_path, total_steps=60 * 32, variant="dsrnn", humans=0, learning_rate=3e-3)
+    # No humans: the robot only has to learn to walk to the goal with the patient. The policy's
+    # own mean action is scored on fixed episodes before and after (the training episodes'
+    # returns carry the exploration noise: with ~1 episode per update their trend over 60 updates
+    # went either way from seed to seed; this score rose by 2.3-7.5 on seeds 0-5 in 120 updates).
+    trainer = make_trainer(tmp_path, total_steps=120 * 32, variant="dsrnn", humans=0, learning_rate=3e-3)
+    before = _deterministic_return(trainer.network)
     rows = trainer.train(progress=False)
-    returns = np.array([r["episode_return"] for r in rows], dtype=float)
-    early, late = np.nanmean(returns[:15]), np.nanmean(returns[-15:])
-    assert late > early + 2.0, (early, late)
+    after = _deterministic_return(trainer.network)
+    assert len(rows) == 120 and np.isfinite([r["episode_return"] for r in rows]).any()
+    assert after > before + 1.0, (before, after)
