@@ -112,8 +112,8 @@ class SafetyStop:
             raise ValueError(f"contact_distances: must have shape ({batch},), got {distances.shape}")
         if commands.shape != (batch, 2):
             raise ValueError(f"commands: must have shape ({batch}, 2), got {commands.shape}")
-        if np.any(np.isnan(commands)):
-            raise ValueError("commands: must not contain NaN")
+        if not np.all(np.isfinite(commands)):
+            raise ValueError(f"commands: must be finite, got {commands.tolist()}")
         reach = distances
         if c.lookahead_s > 0.0:
             if growth_rates is None:

@@ -31,6 +31,7 @@ import dataclasses
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from conav_drake.systems.patient_estimate import patient_position
 from conav_drake.systems.timing import timed
 from conav_drake.world.observation import lidar_beam_angles, lidar_features
 from conav_drake.world.world import CoNavWorld, limit_speed
@@ -116,8 +117,8 @@ class CoNavPolicy(LeafSystem):
         world.human_position[0], world.human_velocity[0] = humans[:, :2], humans[:, 2:]
         patient = self.get_input_port(3).Eval(context)
         world.patient_velocity[0] = patient[2:]
-        known = bool(np.all(np.isfinite(patient[:2])))
-        world.patient_position[0] = patient[:2] if known else world.handle_position()[0]
+        position = patient_position(patient)
+        world.patient_position[0] = position if position is not None else world.handle_position()[0]
         belief = state.get_mutable_discrete_state(self._belief)
         world.last_seen[0] = belief.get_value().reshape(world.last_seen[0].shape)
         started = state.get_mutable_discrete_state(self._started)

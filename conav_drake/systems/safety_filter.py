@@ -2,8 +2,9 @@
 
 A thin wrapper over `conav_drake.control.safety_filter.SafetyFilter`: each control tick it builds
 the filter's `CoNavState` from its ports (robot, crowd, the patient estimate) and the episode's
-static map, solves, and holds the result. The OSQP problem lives in the context's abstract state,
-so warm starts carry from tick to tick within one simulation.
+static map, solves, and holds the result. The OSQP problems are set up once and kept on the
+system, as a solver cache: warm starts carry from tick to tick, also across contexts (each
+tick's answer depends only on the ports, up to OSQP's tolerance).
 
 Ports
 - input  `policy_command` (2,): the policy's velocity
@@ -24,6 +25,7 @@ from pydrake.systems.framework import LeafSystem
 from conav_drake.control.safety_filter import SafetyFilter as OsqpSafetyFilter
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.state import CoNavState
+from conav_drake.systems.patient_estimate import patient_position
 from conav_drake.systems.timing import timed
 
 
@@ -69,7 +71,7 @@ class SafetyFilter(LeafSystem):
         robot = self.get_input_port(1).Eval(context)
         humans = self.get_input_port(3).Eval(context).reshape(-1, 4)
         patient = self.get_input_port(4).Eval(context)
-        known = bool(np.all(np.isfinite(patient[:2])))
+        position = patient_position(patient)
         return CoNavState(
             robot_position=robot[:2],
             robot_heading=float(self.get_input_port(2).Eval(context)[0]),
@@ -79,8 +81,8 @@ class SafetyFilter(LeafSystem):
             human_radii=self._radii,
             human_mask=self._present,
             obstacle_segments=self._segments,
-            patient_position=patient[:2] if known else None,
-            patient_velocity=patient[2:] if known else np.zeros(2),
+            patient_position=position,
+            patient_velocity=patient[2:] if position is not None else np.zeros(2),
             robot_velocity=robot[2:],
         )
 

@@ -26,6 +26,7 @@ from pydrake.systems.framework import LeafSystem
 from conav_drake.control.safety_stop import SafetyStop as StopLogic
 from conav_drake.control.safety_stop import SafetyStopConfig, growth_rates
 from conav_drake.platform import HANDLE_IN_BASE
+from conav_drake.systems.patient_estimate import patient_position
 from conav_drake.systems.timing import timed
 from conav_drake.world.world import rotate
 
@@ -62,8 +63,11 @@ class SafetyStop(LeafSystem):
         velocity (a turning base adds w x r; our policies do not turn it)."""
         robot = self.get_input_port(1).Eval(context)
         yaw = float(self.get_input_port(2).Eval(context)[0])
-        hands = self.get_input_port(3).Eval(context)[:2]
-        if not np.all(np.isfinite(hands)):
+        if not (np.all(np.isfinite(robot)) and math.isfinite(yaw)):
+            # Without the robot's pose d_pr is unknown, and "no estimate" would only stop the base.
+            raise ValueError(f"SafetyStop: robot_state and robot_yaw must be finite, got {robot.tolist()}, {yaw}")
+        hands = patient_position(self.get_input_port(3).Eval(context))
+        if hands is None:
             return math.inf, 0.0
         offset = robot[:2] + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0] - hands
         if command is None:

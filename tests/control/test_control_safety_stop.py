@@ -59,8 +59,9 @@ def test_bad_inputs_name_the_field():
         SafetyStopConfig(stop_distance_m=0.25, resume_distance_m=0.3)
     with pytest.raises(ValueError, match="contact_distances"):
         SafetyStop(batch_size=2).step([0.1], np.zeros((2, 2)))
-    with pytest.raises(ValueError, match="commands"):
-        SafetyStop().step([0.1], [[np.nan, 0.0]])
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="commands: must be finite"):
+            SafetyStop().step([0.1], [[bad, 0.0]])
 
 
 def test_memory_round_trip_resumes_the_same_machine():

@@ -62,7 +62,8 @@ def test_stop_state_machine_in_the_context():
     system, context = make_stop()
     sequence = [(0.0, False), (0.30, True), (0.10, True), (0.10, False), (0.24, False), (math.nan, True)]
     for offset, stopped in sequence:
-        hands = [HANDLE[0] - offset if math.isfinite(offset) else math.nan, HANDLE[1], 0.0, 0.0]
+        # No estimate: a NaN position, as the GaitEkf writes it before it has a track.
+        hands = [HANDLE[0] - offset, HANDLE[1], 0.0, 0.0] if math.isfinite(offset) else [math.nan, math.nan, 0.0, 0.0]
         system.get_input_port(3).FixValue(context, hands)
         system.ExecuteForcedEvents(context)
         assert bool(system.get_output_port(1).Eval(context)[0]) == stopped, offset
@@ -92,3 +93,25 @@ def test_stop_looks_ahead_along_the_base_velocity():
     assert stops([0.0, 0.0], [0.8, 0.0])  # a new command the base has not yet reached counts too
     assert not stops([0.3, 0.0], [0.3, 0.0])  # 0.18 m: keep going
     assert stops([0.8, 0.0], [0.0, 0.0], yaw=2.0) and not stops([-0.8, 0.0], [-0.8, 0.0], yaw=2.0)  # any heading
+
+
+def test_faulty_inputs_are_errors_naming_the_port_never_a_silent_no_estimate():
+    half_nan = [math.nan, HANDLE[1], 0.0, 0.0]  # not "no estimate": a fault upstream
+    system, context = make_filter([[5.0, 5.0]])
+    system.get_input_port(0).FixValue(context, [0.5, 0.0])
+    system.get_input_port(4).FixValue(context, half_nan)
+    with pytest.raises(ValueError, match="patient_estimate: must be finite"):
+        system.ExecuteForcedEvents(context)
+    system.get_input_port(4).FixValue(context, [*HANDLE, math.inf, 0.0])
+    with pytest.raises(ValueError, match="patient_estimate: must be finite"):
+        system.ExecuteForcedEvents(context)
+
+    for port, value, message in ((3, half_nan, "patient_estimate: must be finite"),
+                                 (1, [math.nan, 0.0, 0.0, 0.0], "robot_state and robot_yaw must be finite"),
+                                 (2, [math.inf], "robot_state and robot_yaw must be finite"),
+                                 (0, [math.inf, 0.0], "commands: must be finite")):
+        system, context = make_stop()
+        system.get_input_port(3).FixValue(context, [*HANDLE, 0.0, 0.0])
+        system.get_input_port(port).FixValue(context, value)
+        with pytest.raises(ValueError, match=message):
+            system.ExecuteForcedEvents(context)
