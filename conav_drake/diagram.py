@@ -54,6 +54,12 @@ CHOICES = {
     "crowd_geometry": ("legs", "cylinder"),
     "detector": ("unet", "classical"),
 }
+# The string values Drake's MultibodyPlantConfig accepts (tests check each against Drake).
+PLANT_CHOICES = {
+    "contact_model": ("point", "hydroelastic", "hydroelastic_with_fallback"),
+    "discrete_contact_approximation": ("", "tamsi", "sap", "similar", "lagged"),
+    "contact_surface_representation": ("triangle", "polygon"),
+}
 STAGE_OFFSET_S = 0.001  # between consecutive pipeline stages within a control tick
 
 
@@ -154,8 +160,17 @@ class CoNavDiagramConfig:
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not isinstance(getattr(self, name), (int, float)) or not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
+        _check_policy_name(self.policy)
         if self.plant.time_step <= 0:
             raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
+        for name, allowed in PLANT_CHOICES.items():
+            if getattr(self.plant, name) not in allowed:
+                raise ConfigError(f"plant.{name}: must be one of {list(allowed)}, got {getattr(self.plant, name)!r}")
+        from pydrake.systems.analysis import GetIntegrationSchemes
+
+        if self.simulator.integration_scheme not in GetIntegrationSchemes():
+            raise ConfigError(f"simulator.integration_scheme: must be one of {GetIntegrationSchemes()}, "
+                              f"got {self.simulator.integration_scheme!r}")
         if self.stop_period_s is not None and not (math.isfinite(self.stop_period_s)
                                                    and self.stop_period_s >= self.plant.time_step):
             raise ConfigError(f"stop_period_s: must be null or finite and >= plant.time_step "
@@ -179,9 +194,52 @@ def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDia
         try:
             config = yaml_load_typed(filename=str(path), defaults=config)
         except (RuntimeError, ValueError, KeyError, TypeError) as error:
-            raise ConfigError(f"{path}: {error}") from None
+            raise ConfigError(f"{path}: {_unknown_fields(path) or error}") from None
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
     return config
+
+
+def _check_policy_name(policy: str) -> None:
+    """A scripted policy, a shipped model or an existing .safetensors file, else a ConfigError
+    listing them (before anything is built)."""
+    from conav_drake.policy.shipped import SHIPPED_MODELS
+    from conav_drake.world.policies import SCRIPTED_POLICIES
+
+    if policy in SCRIPTED_POLICIES or policy in SHIPPED_MODELS:
+        return
+    if not (policy.endswith(".safetensors") and Path(policy).is_file()):
+        raise ConfigError(f"policy: must be a scripted policy {list(SCRIPTED_POLICIES)}, a shipped model "
+                          f"{list(SHIPPED_MODELS)} or an existing .safetensors checkpoint, got {policy!r}")
+
+
+def _unknown_fields(path: Path) -> str | None:
+    """'section.field: not a field of ...; the fields are [...]' for the first field of a config YAML
+    that its schema lacks (Drake's loader names the field but not where it is), or None."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError:
+        return None
+
+    def field_names(schema) -> list[str]:
+        if dataclasses.is_dataclass(schema):
+            return [field.name for field in dataclasses.fields(schema)]
+        return [field.name for field in getattr(schema, "__fields__", ())]
+
+    def first_unknown(mapping, schema, prefix: str) -> str | None:
+        names = field_names(schema)
+        for key, value in mapping.items():
+            if key not in names:
+                return f"{prefix}{key}: not a field of {schema.__name__}; the fields are {names}"
+            nested = getattr(schema(), key)
+            if isinstance(value, dict) and field_names(type(nested)):
+                found = first_unknown(value, type(nested), f"{prefix}{key}.")
+                if found:
+                    return found
+        return None
+
+    return first_unknown(data, CoNavDiagramConfig, "") if isinstance(data, dict) else None
 
 
 def episode_world(config: CoNavDiagramConfig):

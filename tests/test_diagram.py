@@ -37,6 +37,31 @@ def test_config_typo_is_an_error_naming_the_field(tmp_path):
         load_diagram_config(path, plant=type(config.plant)(time_step=0.0))
 
 
+def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_errors(tmp_path):
+    from pydrake.multibody.plant import AddMultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
+
+    from conav_drake.diagram import PLANT_CHOICES
+
+    path = tmp_path / "diagram.yaml"
+    for text, message in (
+        ("simulator:\n  integration_scheme: bogus\n", r"simulator.integration_scheme: must be one of \['bogacki"),
+        ("plant:\n  discrete_contact_approximation: sapp\n",
+         r"plant.discrete_contact_approximation: must be one of \['', 'tamsi', 'sap'"),
+        ("plant:\n  time_stepp: 0.01\n", r"plant.time_stepp: not a field of MultibodyPlantConfig; the fields are \['time_step'"),
+        ("safety_stop:\n  stop_distanc: 0.2\n", r"safety_stop.stop_distanc: not a field of SafetyStopConfig"),
+        ("policy: teleport\n", r"policy: must be a scripted policy \['straight', 'orca'.*a shipped model \['v1'"),
+    ):
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message):
+            load_diagram_config(path)
+    # The table of allowed strings is Drake's own: each builds a plant.
+    for name, allowed in PLANT_CHOICES.items():
+        for value in allowed:
+            config = type(CoNavDiagramConfig().plant)(time_step=0.01, **{name: value})
+            AddMultibodyPlant(config, DiagramBuilder())
+
+
 def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_path):
     default = CoNavDiagramConfig()
     assert default.safety_stop.stop_distance_m < CONTACT_DISTANCE_M  # else it could never act first
