@@ -20,7 +20,6 @@ from conav_drake.policy.network import CoNavNetwork, reset_hidden
 from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 
 
-
 class LearnedPolicy:
     """A recurrent network as a `Policy`: __call__(observation) -> (B, 2), reset(done)."""
 
