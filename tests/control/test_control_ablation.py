@@ -158,7 +158,8 @@ def test_the_stop_layer_looks_ahead_at_the_speed_the_episode_allows():
     np.testing.assert_array_equal(layer(commands), [[0.0, 0.0], commands[1]])
 
 def test_ray_tasks_give_the_same_numbers_as_one_process():
-    pytest.importorskip("ray")
+    import ray  # noqa: F401  (in the test extra: a missing Ray fails here, it is not skipped)
+
     config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "filters": ["osqp"]})
     serial = run_grid(config, progress=False)
     on_ray = run_grid(dataclasses.replace(config, workers=1), progress=False, ray_address="local")
