@@ -20,8 +20,6 @@ import argparse
 import json
 import os
 
-CHAIN = ("rear_lidar", "leg_detector", "gait_ekf", "conav_policy", "safety_filter")
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,7 +38,7 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from conav_drake.diagram import load_diagram_config, run_episode
+    from conav_drake.diagram import CONTROL_CHAIN, load_diagram_config, run_episode
 
     torch.set_num_threads(1)
     config = load_diagram_config(args.config, policy=args.policy, scenario=args.scenario, humans=args.humans,
@@ -57,7 +55,7 @@ def main() -> None:
         systems = result["built"].systems
         for name, system in systems.items():
             stages.setdefault(name, []).extend(getattr(system, "tick_seconds", ()))
-        chain.extend(_chain_seconds(systems, result["built"].world.config.dt_s, config.lidar_period_s))
+        chain.extend(np.asarray(m["control_chain_ms"]) / 1e3)
         episodes.append({"seed": args.seed + k, "outcome": m["outcome"], "nav_time_s": m["nav_time_s"],
                          "min_human_distance_m": m["min_human_distance_m"], "path_length_m": m["path_length_m"],
                          "filter_interventions": m["filter_interventions"],
@@ -76,7 +74,7 @@ def main() -> None:
         # Per control tick: the scan it uses (rear lidar, detector, EKF) plus its policy and filter.
         "chain_ms": {"p50_ms": round(float(np.percentile(chain, 50)) * 1e3, 3),
                      "p99_ms": round(float(np.percentile(chain, 99)) * 1e3, 3), "ticks": len(chain)} if chain else None,
-        "chain_p99_sum_ms": round(sum(latency[n]["p99_ms"] for n in CHAIN if n in latency), 3),
+        "chain_p99_sum_ms": round(sum(latency[n]["p99_ms"] for n in CONTROL_CHAIN if n in latency), 3),
         "episodes": episodes,
     }, indent=2))
 
@@ -105,29 +103,6 @@ def _plant_only_real_time_factor(config, simulated_s: float) -> float:
     wall = time.perf_counter()
     simulator.AdvanceTo(simulated_s)
     return simulated_s / (time.perf_counter() - wall)
-
-
-def _chain_seconds(systems: dict, dt: float, scan_period: float) -> list[float]:
-    """Wall time of the sensing-to-command chain per control tick of one episode.
-
-    Every stage ticks periodically from t = 0 (plus its 1 ms stage offset), so a stage's i-th
-    recorded tick is at i * period; control tick k (t = k dt) uses the latest rear scan at or before
-    t. A stage missing from the diagram (no filter, ground-truth perception) counts zero.
-    """
-    import math
-
-    ticks = {name: getattr(systems.get(name), "tick_seconds", []) for name in CHAIN}
-    if not ticks["conav_policy"]:
-        return []
-    out = []
-    for k, policy_seconds in enumerate(ticks["conav_policy"]):
-        scan = int(math.floor(k * dt / scan_period + 1e-9))
-        total = policy_seconds
-        for name in ("rear_lidar", "leg_detector", "gait_ekf"):
-            total += ticks[name][scan] if scan < len(ticks[name]) else 0.0
-        total += ticks["safety_filter"][k] if k < len(ticks["safety_filter"]) else 0.0
-        out.append(total)
-    return out
 
 
 if __name__ == "__main__":

@@ -517,7 +517,35 @@ def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> d
         real_time_factor=sim_time / wall if wall > 0 else math.inf,
         tick_latency_ms=_tick_latencies(built),
     )
+    chain = np.asarray(control_chain_seconds(built, config.lidar_period_s)) * 1e3
+    metrics.update(control_chain_ms=chain.tolist(),
+                   control_chain_p99_ms=float(np.percentile(chain, 99)) if len(chain) else math.nan)
     return {"metrics": metrics, "logs": logs, "built": built, "context": context}
+
+
+# The sensing-to-command chain of issue 7's latency target: lidar -> detector -> EKF -> policy -> filter.
+CONTROL_CHAIN = ("rear_lidar", "leg_detector", "gait_ekf", "conav_policy", "safety_filter")
+
+
+def control_chain_seconds(built: CoNavDiagram, scan_period_s: float) -> list[float]:
+    """Wall time of the sensing-to-command chain per control tick of one simulated episode.
+
+    Every stage ticks periodically from t = 0 (plus its 1 ms stage offset), so a stage's i-th
+    recorded tick is at i * period; control tick k (t = k dt) uses the latest rear scan at or
+    before t, that scan's detector and EKF ticks, then its own policy and filter ticks. A stage
+    missing from the diagram (no filter, ground-truth perception) counts zero.
+    """
+    ticks = {name: getattr(built.systems.get(name), "tick_seconds", []) for name in CONTROL_CHAIN}
+    dt = built.world.config.dt_s
+    out = []
+    for k, policy_seconds in enumerate(ticks["conav_policy"]):
+        scan = int(math.floor(k * dt / scan_period_s + 1e-9))
+        total = policy_seconds
+        for name in ("rear_lidar", "leg_detector", "gait_ekf"):
+            total += ticks[name][scan] if scan < len(ticks[name]) else 0.0
+        total += ticks["safety_filter"][k] if k < len(ticks["safety_filter"]) else 0.0
+        out.append(total)
+    return out
 
 
 def _tick_latencies(built: CoNavDiagram) -> dict:

@@ -153,8 +153,8 @@ def run_drake_episodes(config, episodes: int, progress: bool = False, workers: i
     """Runs Drake episodes with seeds config.seed .. config.seed + K - 1, in `workers` processes.
 
     Returns per-episode arrays (as `run_episodes`) and diagram-only figures: the filter's
-    intervention rate per tick, the real-time factor, the per-stage tick latency p99 (ms) and the
-    in-loop patient estimate's errors (episode means of run_episode's RMSEs and along-track error;
+    intervention rate per tick, the real-time factor, the per-stage tick latency p99 (ms, the
+    largest episode p99), the control chain's p99 over all ticks (ms) and the in-loop patient estimate's errors (episode means of run_episode's RMSEs and along-track error;
     NaN where nothing was tracked or the perception is the ground truth's). Each episode depends
     only on its seed, so the outcomes do not depend on `workers`; the timings are each process's
     own, measured while the other workers load the machine.
@@ -168,6 +168,7 @@ def run_drake_episodes(config, episodes: int, progress: bool = False, workers: i
     interventions = ticks = 0
     sim_time = wall_time = 0.0
     latencies: dict[str, list[float]] = {}
+    chain_ms: list[float] = []
     estimate_errors = {key: [] for key in ESTIMATE_ERROR_KEYS}
     tasks = ((config, k) for k in range(episodes))
     outcomes = process_map(_drake_episode, tasks, workers)
@@ -181,18 +182,21 @@ def run_drake_episodes(config, episodes: int, progress: bool = False, workers: i
         wall_time += metrics["wall_time_s"]
         for stage, value in metrics["tick_latency_ms"].items():
             latencies.setdefault(stage, []).append(value)
+        chain_ms.extend(metrics["control_chain_ms"])
         for key, values in estimate_errors.items():
             values.append(metrics[key])
     extra = {
         "intervention_rate": interventions / ticks if ticks else math.nan,
         "real_time_factor": sim_time / wall_time if wall_time > 0 else math.nan,
         "tick_latency_p99_ms": {stage: float(np.max(values)) for stage, values in latencies.items()},
+        # lidar -> detector -> EKF -> policy -> filter per control tick, p99 over every episode's ticks
+        "control_chain_p99_ms": float(np.percentile(chain_ms, 99)) if chain_ms else math.nan,
         **{key: mean_interval(np.array(values))[0] for key, values in estimate_errors.items()},
     }
     return records, extra
 
 
-_POOLED_METRICS = ("filter_interventions", "steps", "simulated_time_s", "wall_time_s", "tick_latency_ms",
+_POOLED_METRICS = ("filter_interventions", "steps", "simulated_time_s", "wall_time_s", "tick_latency_ms", "control_chain_ms",
                    *ESTIMATE_ERROR_KEYS)
 
 

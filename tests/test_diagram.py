@@ -189,8 +189,28 @@ def test_evaluate_drake_engine_json(tmp_path):
     assert len(summary["outcomes"]) == 2  # seeds 0 and 1
     assert set(summary["metrics"]) >= {"success", "collision_dynamic", "collision_static", "contact_loss", "timeout", "nav_time_s"}
     assert 0.0 <= summary["intervention_rate"] <= 1.0
+    assert 0.0 < summary["control_chain_p99_ms"] < 1e3
     # The ground-truth "estimate" is the patient itself.
     assert summary["patient_position_rmse_m"] == summary["patient_along_track_error_m"] == 0.0
+
+
+def test_the_control_chain_adds_each_ticks_own_scan_detector_ekf_policy_and_filter():
+    from types import SimpleNamespace
+
+    from conav_drake.diagram import control_chain_seconds
+
+    def stage(*seconds):
+        return SimpleNamespace(tick_seconds=list(seconds))
+
+    scans = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]  # at 0, 0.1, ..., 0.5 s
+    built = SimpleNamespace(world=SimpleNamespace(config=SimpleNamespace(dt_s=0.25)), systems={
+        "rear_lidar": stage(*scans), "leg_detector": stage(*(10 * x for x in scans)),
+        "gait_ekf": stage(*(100 * x for x in scans)), "conav_policy": stage(0.5, 0.25, 0.125),
+        "safety_filter": stage(1000.0, 2000.0)})
+    # Ticks at 0, 0.25 and 0.5 s use the scans at 0, 0.2 and 0.5 s; the third tick has no filter tick.
+    assert control_chain_seconds(built, 0.1) == [1000.5 + 111.0, 2000.25 + 333.0, 0.125 + 666.0]
+    del built.systems["safety_filter"], built.systems["gait_ekf"]  # missing stages count zero
+    assert control_chain_seconds(built, 0.1) == [0.5 + 11.0, 0.25 + 33.0, 0.125 + 66.0]
 
 
 def test_drake_episodes_in_worker_processes_match_one_process(tmp_path, capsys):

@@ -129,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(summary, title))
     if args.engine == "drake":
         print(f"filter interventions per tick: {summary['intervention_rate']:.3f}; "
-              f"real-time factor {summary['real_time_factor']:.1f}x")
+              f"real-time factor {summary['real_time_factor']:.1f}x; "
+              f"control chain p99 {summary['control_chain_p99_ms']:.1f} ms")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(to_json(summary))

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         wall_time += m["wall_time_s"]
         episodes.append({"seed": episode_config.seed, **{key: m[key] for key in (
             "outcome", "nav_time_s", "min_human_distance_m", "filter_interventions", "steps",
-            "path_length_m", "intimate_share", "real_time_factor", "tick_latency_ms")}})
+            "path_length_m", "intimate_share", "real_time_factor", "tick_latency_ms", "control_chain_p99_ms")}})
         print(f"{episode_config.seed:>6} {m['outcome']:<18} {m['nav_time_s']:>10.2f} {m['min_human_distance_m']:>11.2f} "
               f"{m['filter_interventions']:>13d} {m['real_time_factor']:>6.1f}")
         if k == 0:
