@@ -122,6 +122,19 @@ def test_matches_a_rendered_depth_camera_within_1cm():
     # The legs were in view (some beams well short of the wall and the bed).
     assert np.sum(camera_ranges[valid] < 0.8) > 10
 
+    # The system itself: PlanarLidar's output port (noise off) against the camera, interpolated
+    # at the lidar's own beam bearings where both neighbouring pixels are away from depth edges.
+    scan = scan_once(diagram, context, lidar)
+    order = np.argsort(angles)
+    in_view = np.abs(lidar.angles) < angles.max()
+    beams = lidar.angles[in_view]
+    camera_at_beams = np.interp(beams, angles[order], np.where(mask, camera_ranges, np.nan)[order])
+    compared = np.isfinite(camera_at_beams)
+    assert compared.sum() > 0.8 * in_view.sum()
+    port_error = np.abs(scan[in_view][compared] - camera_at_beams[compared])
+    assert port_error.max() < 0.01, port_error.max()
+    assert np.sum(scan[in_view][compared] < 0.8) > 5  # legs among the compared beams
+
 
 def test_unsupported_shape_is_a_clear_error():
     from pydrake.geometry import Ellipsoid
