@@ -170,37 +170,12 @@ def cells_of(config: AblationConfig) -> list[Cell]:
     ]
 
 
-class CheckpointPolicy:
-    """A trained V1 / V2 / DS-RNN network as a deterministic fast-world policy (the action mean)."""
-
-    def __init__(self, path: str, num_envs: int, humans: int):
-        import torch
-
-        from conav_drake.policy.checkpoint import load_policy
-        self._torch = torch
-        self.network, _metadata = load_policy(path)
-        self.keys = self.network.config.observation_keys
-        self.hidden = self.network.initial_hidden(num_envs, humans)
-
-    def __call__(self, observation):
-        from conav_drake.policy.ppo import to_torch
-
-        with self._torch.no_grad():
-            out = self.network(to_torch(observation, self.keys), self.hidden)
-        self.hidden = out.hidden
-        return out.mean.numpy().astype(float)
-
-    def reset(self, done):
-        from conav_drake.policy.network import reset_hidden
-
-        self.hidden = reset_hidden(self.hidden, self._torch.as_tensor(done))
-
-
 def run_cell(config: AblationConfig, cell: Cell) -> dict:
     """Runs one cell; returns its metrics and the safety layer's statistics (plain data)."""
     from conav_drake.control.world_adapter import FilterLayer, MpcPolicy, SafetyStack, StopLayer
     from conav_drake.evaluate import run_episodes, summarize
-    from conav_drake.policy.runner import scenario_for_policy
+    from conav_drake.policy.checkpoint import load_policy
+    from conav_drake.policy.runner import LearnedPolicy, scenario_for_policy
     from conav_drake.world.config import scenario_config
     from conav_drake.world.policies import make_policy
     from conav_drake.world.world import CoNavWorld
@@ -213,7 +188,8 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     if cell.policy == "mpc":
         policy = MpcPolicy(world, config.mpc, config.human_source)
     elif cell.policy in LEARNED:
-        policy = CheckpointPolicy(config.checkpoint_of(cell.policy), world.num_envs, scenario.humans)
+        network, _metadata = load_policy(config.checkpoint_of(cell.policy))
+        policy = LearnedPolicy(network, world.num_envs, scenario.humans)  # the action mean
     else:
         policy = make_policy(cell.policy, world)
     filter_layer = None
