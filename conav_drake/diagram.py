@@ -191,10 +191,13 @@ def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDia
         path = Path(path)
         if not path.is_file():
             raise ConfigError(f"config file not found: {path}")
+        problem = _yaml_problem(path)
+        if problem:
+            raise ConfigError(f"{path}: {problem}")
         try:
             config = yaml_load_typed(filename=str(path), defaults=config)
         except (RuntimeError, ValueError, KeyError, TypeError) as error:
-            raise ConfigError(f"{path}: {_unknown_fields(path) or error}") from None
+            raise ConfigError(f"{path}: {error}") from None
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
     return config
 
@@ -212,34 +215,42 @@ def _check_policy_name(policy: str) -> None:
                           f"{list(SHIPPED_MODELS)} or an existing .safetensors checkpoint, got {policy!r}")
 
 
-def _unknown_fields(path: Path) -> str | None:
-    """'section.field: not a field of ...; the fields are [...]' for the first field of a config YAML
-    that its schema lacks (Drake's loader names the field but not where it is), or None."""
+def _yaml_problem(path: Path) -> str | None:
+    """What makes a config YAML unreadable as a CoNavDiagramConfig, in words, or None: not YAML,
+    not a mapping, a field its section lacks (Drake's loader names the field but not where it
+    is), or a section that is not a mapping (Drake's loader fails on those with an assertion)."""
     import yaml
 
     try:
         data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError:
-        return None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        return f"not valid YAML{where}: {getattr(error, 'problem', None) or error}"
+    if data is None:
+        return "is empty: give at least one CoNavDiagramConfig field, or leave the config file out"
 
     def field_names(schema) -> list[str]:
         if dataclasses.is_dataclass(schema):
             return [field.name for field in dataclasses.fields(schema)]
         return [field.name for field in getattr(schema, "__fields__", ())]
 
-    def first_unknown(mapping, schema, prefix: str) -> str | None:
+    def first_problem(mapping, schema, prefix: str) -> str | None:
         names = field_names(schema)
+        if not isinstance(mapping, dict):
+            where = prefix.rstrip(".") or "the file"
+            return f"{where}: must be a mapping of {schema.__name__} fields {names}, got {mapping!r}"
         for key, value in mapping.items():
             if key not in names:
                 return f"{prefix}{key}: not a field of {schema.__name__}; the fields are {names}"
-            nested = getattr(schema(), key)
-            if isinstance(value, dict) and field_names(type(nested)):
-                found = first_unknown(value, type(nested), f"{prefix}{key}.")
+            nested = type(getattr(schema(), key))
+            if field_names(nested):
+                found = first_problem(value, nested, f"{prefix}{key}.")
                 if found:
                     return found
         return None
 
-    return first_unknown(data, CoNavDiagramConfig, "") if isinstance(data, dict) else None
+    return first_problem(data, CoNavDiagramConfig, "")
 
 
 def episode_world(config: CoNavDiagramConfig):
@@ -539,7 +550,7 @@ def control_chain_seconds(built: CoNavDiagram, scan_period_s: float) -> list[flo
     dt = built.world.config.dt_s
     out = []
     for k, policy_seconds in enumerate(ticks["conav_policy"]):
-        scan = int(math.floor(k * dt / scan_period_s + 1e-9))
+        scan = math.floor(k * dt / scan_period_s + 1e-9)
         total = policy_seconds
         for name in ("rear_lidar", "leg_detector", "gait_ekf"):
             total += ticks[name][scan] if scan < len(ticks[name]) else 0.0

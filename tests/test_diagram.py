@@ -51,6 +51,12 @@ def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_err
         ("plant:\n  time_stepp: 0.01\n", r"plant.time_stepp: not a field of MultibodyPlantConfig; the fields are \['time_step'"),
         ("safety_stop:\n  stop_distanc: 0.2\n", r"safety_stop.stop_distanc: not a field of SafetyStopConfig"),
         ("policy: teleport\n", r"policy: must be a scripted policy \['straight', 'orca'.*a shipped model \['v1'"),
+        ("humans: [1\n", r"not valid YAML at line 2, column 1: expected ',' or ']'"),
+        ("plant:\n", r"plant: must be a mapping of MultibodyPlantConfig fields \['time_step'.*got None"),
+        ("safety_stop: 0.2\n", r"safety_stop: must be a mapping of SafetyStopConfig fields"),
+        ("- 1\n", r"the file: must be a mapping of CoNavDiagramConfig fields"),
+        ("1: 2\n", r"1: not a field of CoNavDiagramConfig"),
+        ("# nothing\n", r"is empty"),
     ):
         path.write_text(text)
         with pytest.raises(ConfigError, match=message):
@@ -214,16 +220,16 @@ def test_the_control_chain_adds_each_ticks_own_scan_detector_ekf_policy_and_filt
 
 
 def test_drake_episodes_in_worker_processes_match_one_process(tmp_path, capsys):
-    # Each episode depends only on its seed: two spawned workers give the one process's episodes.
-    runs = {}
-    for workers in (1, 2):
-        out = tmp_path / f"w{workers}.json"
-        assert main(["evaluate", "--engine", "drake", "--policy", "orca", "--scenario", "circle_crossing",
-                     "--humans", "3", "--episodes", "2", "--seed", "4", "--perception", "ground_truth",
-                     "--workers", str(workers), "--json", str(out)]) == 0
-        runs[workers] = json.loads(out.read_text())
-    for key in ("outcomes", "metrics", "intervention_rate"):
-        assert runs[1][key] == runs[2][key]
+    # Each episode depends only on its seed: two spawned workers give the one process's episodes,
+    # each in its own place.
+    from conav_drake.evaluate import run_drake_episodes
+
+    config = load_diagram_config(None, policy="orca", humans=3, seed=4, perception="ground_truth")
+    (serial, serial_figures), (pooled, pooled_figures) = (run_drake_episodes(config, 3, workers=w) for w in (1, 2))
+    assert len(set(serial["min_human_distance_m"].tolist())) == 3  # distinct episodes, so an order mix-up would show
+    for key, values in serial.items():
+        np.testing.assert_array_equal(values, pooled[key], err_msg=key)
+    assert serial_figures["intervention_rate"] == pooled_figures["intervention_rate"]
     assert main(["evaluate", "--engine", "drake", "--policy", "orca", "--scenario", "circle_crossing",
                  "--workers", "0"]) == 2
     assert "workers: must be in [1, 256], got 0" in capsys.readouterr().err

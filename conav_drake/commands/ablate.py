@@ -49,7 +49,6 @@ def run(args: argparse.Namespace) -> int:
     if args.output_dir is not None:
         overrides["output_dir"] = str(args.output_dir)
     config = dataclasses.replace(config, **overrides)  # __post_init__ re-validates
-    config.check_checkpoints()
     results = run_grid(config, ray_address=args.ray)
     paths = write_report(config, results, Path(config.output_dir))
     print((Path(paths["markdown"])).read_text())

@@ -41,6 +41,7 @@ from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
+from conav_drake.world.config import RewardConfig
 
 SCRIPTED = ("straight", "orca")
 LEARNED = SHIPPED_MODELS
@@ -48,8 +49,9 @@ POLICIES = SCRIPTED + ("mpc",) + LEARNED
 SCENARIOS = ("circle_crossing", "hospital_corridor", "ward_crossing")
 # At most this many filter solve times per cell are kept for the histogram.
 _SOLVE_TIME_SAMPLES = 20_000
-# The scenarios' static-collision distance (0.3 m) plus the filter's 0.05 m obstacle margin.
-_STATIC_MARGIN_M = 0.35
+# The shipped scenarios' static-collision distance (0.3 m) plus the filter's own obstacle margin,
+# as SafetyFilterConfig.for_scenario sets it.
+_STATIC_MARGIN_M = RewardConfig.static_distance_m + SafetyFilterConfig.obstacle_margin_m
 
 
 @dataclasses.dataclass
@@ -104,9 +106,11 @@ class AblationConfig:
         check_range("batch", self.batch, 1, 4096)
         check_range("workers", self.workers, 1, 256)
 
-        for name in self.checkpoints:
+        for name, path in self.checkpoints.items():
             if name not in LEARNED:
                 raise ConfigError(f"checkpoints: {name!r} is not one of {list(LEARNED)}")
+            if not str(path).endswith(".safetensors"):
+                raise ConfigError(f"checkpoints.{name}: must be a .safetensors policy checkpoint, got {path!r}")
 
     def checkpoint_of(self, policy: str) -> Path:
         """The checkpoint the learned `policy` runs: the one `checkpoints` names, else the shipped model."""
@@ -129,21 +133,19 @@ class AblationConfig:
         for name in self.scenarios:
             scenario = scenario_config(name)
             static = scenario.reward.static_distance_m
-            margins = [(f"filter_variants.{key}", variant) for key, variant in self.filter_variants.items()
-                       if key in self.filters]
+            layers = [(f"filter_variants.{key}", variant) for key, variant in self.filter_variants.items()
+                      if key in self.filters]
             if "mpc" in self.policies:
-                margins.append(("mpc", self.mpc))
-            for field, config in margins:
+                layers.append(("mpc", self.mpc))
+            for field, config in layers:
                 if config.obstacle_margin_m <= static:
                     raise ConfigError(
                         f"{field}.obstacle_margin_m: {config.obstacle_margin_m} m is not above {name}'s static "
                         f"collision distance (reward.static_distance_m = {static} m), so it would steer the robot "
-                        f"into a static collision; use e.g. {static + 0.05:g}"
+                        f"into a static collision; use e.g. {static + SafetyFilterConfig.obstacle_margin_m:g}"
                     )
-            for key, variant in self.filter_variants.items():
-                if key in self.filters and not math.isclose(variant.dt_s, scenario.dt_s):
-                    raise ConfigError(f"filter_variants.{key}.dt_s: {variant.dt_s} s is not {name}'s control tick "
-                                      f"({scenario.dt_s} s)")
+                if not math.isclose(config.dt_s, scenario.dt_s):
+                    raise ConfigError(f"{field}.dt_s: {config.dt_s} s is not {name}'s control tick ({scenario.dt_s} s)")
 
 
 @dataclasses.dataclass(frozen=True)

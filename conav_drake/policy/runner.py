@@ -21,7 +21,11 @@ from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 
 
 class LearnedPolicy:
-    """A recurrent network as a `Policy`: __call__(observation) -> (B, 2), reset(done)."""
+    """A recurrent network as a `Policy`: __call__(observation) -> (B, 2), reset(done).
+
+    For evaluation only: it puts the network in eval mode, and after a call `hidden` holds
+    inference-mode tensors (no autograd, no in-place updates; `reset` returns ordinary ones).
+    """
 
     def __init__(self, network: CoNavNetwork, num_envs: int, max_humans: int, deterministic: bool = True, seed: int = 0):
         self.network = network.eval()

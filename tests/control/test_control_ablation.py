@@ -47,6 +47,10 @@ def test_learned_arms_run_the_shipped_models_from_any_directory(tmp_path, monkey
         config.check_checkpoints()
     with pytest.raises(ConfigError, match=r"checkpoints: 'orca' is not one of \['v1'"):
         from_dict(AblationConfig, {**TINY, "checkpoints": {"orca": "x.safetensors"}})
+    with pytest.raises(ConfigError, match=r"checkpoints.v1: must be a .safetensors policy checkpoint, got 'v1.md'"):
+        from_dict(AblationConfig, {**TINY, "checkpoints": {"v1": "v1.md"}})
+    shipped = from_dict(AblationConfig, {**TINY, "policies": ["v1"]})
+    assert run_cell(shipped, Cell("circle_crossing", 3, "v1", "osqp", "on", 1))["episodes"] == 1  # from tmp_path
 
 
 @pytest.mark.parametrize(
@@ -55,9 +59,10 @@ def test_learned_arms_run_the_shipped_models_from_any_directory(tmp_path, monkey
       r"filter_variants.osqp.obstacle_margin_m: 0.05 m is not above hospital_corridor's static collision distance"),
      ({"policies": ["mpc"], "mpc": {"obstacle_margin_m": 0.3}}, r"mpc.obstacle_margin_m: 0.3 m is not above"),
      ({"filter_variants": {"osqp": {"obstacle_margin_m": 0.35, "dt_s": 0.1}}},
-      r"filter_variants.osqp.dt_s: 0.1 s is not hospital_corridor's control tick \(0.25 s\)")],
+      r"filter_variants.osqp.dt_s: 0.1 s is not hospital_corridor's control tick \(0.25 s\)"),
+     ({"policies": ["mpc"], "mpc": {"obstacle_margin_m": 0.35, "dt_s": 0.1}}, r"mpc.dt_s: 0.1 s is not hospital_corridor's control tick")],
 )
-def test_a_grid_whose_layer_would_steer_into_furniture_stops_before_it_starts(override, message, capsys):
+def test_a_grid_whose_layer_would_steer_into_furniture_stops_before_it_starts(override, message):
     config = from_dict(AblationConfig, {**TINY, "scenarios": ["hospital_corridor"], **override})
     with pytest.raises(ConfigError, match=message):
         run_grid(config, progress=False)
