@@ -85,10 +85,11 @@ def test_training_improves_return_on_a_tiny_scenario(tmp_path):
     # No humans: the robot only has to learn to walk to the goal with the patient. The policy's
     # own mean action is scored on fixed episodes before and after (the training episodes'
     # returns carry the exploration noise: with ~1 episode per update their trend over 60 updates
-    # went either way from seed to seed; this score rose by 2.3-7.5 on seeds 0-5 in 120 updates).
-    trainer = make_trainer(tmp_path, total_steps=120 * 32, variant="dsrnn", humans=0, learning_rate=3e-3)
+    # went either way from seed to seed). Over 200 updates this score rose by 2.9-10.3 on each of
+    # seeds 0-11; over 120 updates by as little as 0.06, and at learning rate 1e-2 it fell on 3.
+    trainer = make_trainer(tmp_path, total_steps=200 * 32, variant="dsrnn", humans=0, learning_rate=3e-3)
     before = _deterministic_return(trainer.network)
     rows = trainer.train(progress=False)
     after = _deterministic_return(trainer.network)
-    assert len(rows) == 120 and np.isfinite([r["episode_return"] for r in rows]).any()
+    assert len(rows) == 200 and np.isfinite([r["episode_return"] for r in rows]).any()
     assert after > before + 1.0, (before, after)
