@@ -44,6 +44,40 @@ def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int
     return records
 
 
+def run_episodes_from_drake_starts(scenario, policy: str, episodes: int, seed: int, safety_layer: bool = False,
+                                   workers: int = 1, progress: bool = False) -> dict[str, np.ndarray]:
+    """Episode k alone in the one-episode world seeded seed + k (the starts the Drake engine
+    draws, `diagram.episode_world`), for k < episodes, in `workers` processes; per-episode arrays
+    as `run_episodes`. `policy` is what `--policy` takes; `safety_layer` puts the filter and the
+    stop in front of it (`world_adapter.behind_safety_layer`). Each episode depends only on its
+    seed, so the arrays do not depend on `workers`."""
+    from tqdm import tqdm
+
+    from conav_drake.parallel import process_map
+
+    tasks = ((scenario, policy, seed + k, safety_layer) for k in range(episodes))
+    per_episode = list(tqdm(process_map(_episode_from_drake_start, tasks, workers), total=episodes,
+                            desc="episodes", disable=not progress, leave=False))
+    return {key: np.concatenate([records[key] for records in per_episode]) for key in per_episode[0]}
+
+
+def _episode_from_drake_start(task) -> dict[str, np.ndarray]:
+    """One episode of run_episodes_from_drake_starts, task = (scenario, policy, seed, safety_layer)."""
+    import torch
+
+    from conav_drake.control.world_adapter import behind_safety_layer
+    from conav_drake.policy.runner import load_any_policy
+    from conav_drake.world.world import CoNavWorld
+
+    torch.set_num_threads(1)  # small networks: one thread each, the workers are the parallelism
+    scenario, policy_name, seed, safety_layer = task
+    world = CoNavWorld(scenario, 1, seed=seed)
+    policy = load_any_policy(policy_name, world)
+    if safety_layer:
+        policy = behind_safety_layer(policy, world, scenario)
+    return run_episodes(world, policy, 1, seed=seed)
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     """Wilson score interval of a binomial rate."""
     if n == 0:

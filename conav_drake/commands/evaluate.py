@@ -43,22 +43,27 @@ def add_parser(subparsers) -> None:
     drake.add_argument("--no-filter", action="store_true", help="without the OSQP safety filter")
     drake.add_argument("--no-stop", action="store_true", help="without the safety stop")
     drake.add_argument("--perception", choices=("ekf", "ground_truth"), default=None)
-    drake.add_argument("--workers", type=int, default=1,
-                       help="episodes run in this many processes (each episode depends only on its seed, so the "
-                            "outcomes are the same for any number; the real-time factor and latencies are then "
-                            "measured with the workers loading the machine)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="--engine drake and --starts drake: episodes run in this many processes (each depends "
+                             "only on its seed, so the outcomes are the same for any number; the Drake engine's "
+                             "real-time factor and latencies are then measured with the workers loading the machine)")
     parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
 
-    import numpy as np
     import torch
-    from tqdm import tqdm
 
     from conav_drake.config import ConfigError, check_range
-    from conav_drake.evaluate import format_table, run_drake_episodes, run_episodes, summarize, to_json
+    from conav_drake.evaluate import (
+        format_table,
+        run_drake_episodes,
+        run_episodes,
+        run_episodes_from_drake_starts,
+        summarize,
+        to_json,
+    )
     from conav_drake.world.reward import OUTCOME_NAMES
 
     torch.set_num_threads(1)
@@ -91,8 +96,11 @@ def run(args: argparse.Namespace) -> int:
         from conav_drake.world.config import scenario_config
         from conav_drake.world.world import CoNavWorld
 
-        if args.config or args.no_filter or args.no_stop or args.perception or args.workers != 1:
-            raise ConfigError("--config, --no-filter, --no-stop, --perception and --workers apply to --engine drake only "
+        if args.workers != 1 and args.starts != "drake":
+            raise ConfigError("--workers: the fast engine runs its batch in one process; --workers applies to "
+                              "--engine drake and to --starts drake")
+        if args.config or args.no_filter or args.no_stop or args.perception:
+            raise ConfigError("--config, --no-filter, --no-stop and --perception apply to --engine drake only "
                               "(the fast engine's layer is --safety-layer; more arms are in `conav ablate`)")
         if args.starts == "drake" and crowd_reacts is None:
             from conav_drake.diagram import CoNavDiagramConfig
@@ -101,20 +109,16 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts)
         scenario = scenario_for_policy(scenario, args.policy)
 
-        def policy_for(world):
-            policy = load_any_policy(args.policy, world)
-            return behind_safety_layer(policy, world, scenario) if args.safety_layer else policy
-
         if args.starts == "drake":
-            per_episode = []
-            for k in tqdm(range(args.episodes), desc="episodes", leave=False):
-                world = CoNavWorld(scenario, 1, seed=args.seed + k)
-                per_episode.append(run_episodes(world, policy_for(world), 1, seed=args.seed + k))
-            records = {key: np.concatenate([r[key] for r in per_episode]) for key in per_episode[0]}
+            records = run_episodes_from_drake_starts(scenario, args.policy, args.episodes, args.seed,
+                                                     args.safety_layer, args.workers, progress=True)
             batch = 1
         else:
             world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
-            records = run_episodes(world, policy_for(world), args.episodes, progress=True)
+            policy = load_any_policy(args.policy, world)
+            if args.safety_layer:
+                policy = behind_safety_layer(policy, world, scenario)
+            records = run_episodes(world, policy, args.episodes, progress=True)
             batch = world.num_envs
         extra = {"safety_layer": args.safety_layer, "starts": args.starts}
     summary = summarize(records)

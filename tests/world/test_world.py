@@ -318,6 +318,10 @@ def test_evaluate_at_the_drake_starts_and_behind_the_safety_layer(tmp_path):
         world = CoNavWorld(scenario, 1, seed=3 + k)
         expected.append(OUTCOME_NAMES[run_episodes(world, make_policy("straight", world), 1)["outcome"][0]])
     assert alone["outcomes"] == expected and alone["batch"] == 1 and alone["starts"] == "drake"
+    pooled = json.loads(_evaluate(tmp_path, "pooled", *argv, "--workers", "2"))  # episodes in two processes
+    assert pooled["outcomes"] == alone["outcomes"] and pooled["metrics"] == alone["metrics"]
+    with pytest.raises(ConfigError, match="--workers: the fast engine runs its batch in one process"):
+        _evaluate(tmp_path, "batch", *argv[:-2], "--workers", "2")
     # The straight policy jumps to 1 m/s and loses the patient; the layer keeps contact.
     assert "contact_loss" in alone["outcomes"]
     # The starts are episode_world's (the Drake engine's) also where furniture takes random draws.
