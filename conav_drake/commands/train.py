@@ -126,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         "model": args.model,
         "scenario": to_dict(scenario),
+        "safety_layer": {"filter": bool(args.filter), "stop": bool(args.stop)},
         "machine": f"{_cpu_model()} ({host.machine()}), torch threads {args.threads}",
     }
     if args.init is not None:
@@ -148,9 +149,19 @@ def run(args: argparse.Namespace) -> int:
         trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
     if args.resume and trainer.resume():
         print(f"resumed from {trainer.resume_path} at update {trainer.update}/{trainer.num_updates}")
+        if trainer.step_budget_note:
+            print(trainer.step_budget_note)
     elif (args.out / "trainer_state.pt").exists():
         raise ConfigError(f"--out: {args.out} already holds a run; pass --resume to continue it or choose another directory")
-    print(f"{args.model}: {parameter_breakdown(network)['total']:,} trainable parameters")
+    elif args.resume:
+        print(f"--resume: no trainer state in {args.out} yet, so this is a fresh run")
+    trained_steps = trainer.num_updates * trainer.steps_per_update
+    if trained_steps != args.steps:
+        print(f"--steps {args.steps:,}: trains {trained_steps:,} env steps, {trainer.num_updates} whole updates of "
+              f"{trainer.steps_per_update} ({config.num_envs} envs x {config.rollout_steps} steps)")
+    breakdown = parameter_breakdown(network)
+    print(f"{args.model}: {breakdown.pop('total'):,} trainable parameters ("
+          + ", ".join(f"{name} {count:,}" for name, count in breakdown.items()) + ")")
     trainer.train(progress=not args.no_progress)
     print(f"wrote {trainer.policy_path} ({trainer.global_step:,} env steps, {trainer.wall_time_s / 60:.1f} min)")
     return 0

@@ -21,7 +21,7 @@ from conav_drake.policy.network import CoNavNetwork, NetworkConfig
 FORMAT = "conav-drake-policy/1"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(ConfigError):
     """A policy checkpoint cannot be used: corrupt, not ours, or not matching the architecture."""
 
 

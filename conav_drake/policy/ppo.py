@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from conav_drake.config import check_positive, check_range, to_dict
+from conav_drake.config import ConfigError, check_positive, check_range, to_dict
 from conav_drake.policy.checkpoint import save_policy
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig, reset_hidden
 from conav_drake.policy.ppo_math import compute_gae, gaussian_entropy, gaussian_log_prob, ppo_loss
@@ -59,14 +59,32 @@ class PPOConfig:
         for name in ("num_envs", "rollout_steps", "update_epochs", "num_minibatches", "torch_threads"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+                raise ConfigError(f"{name}: must be a positive integer, got {value!r}")
         if self.num_envs % self.num_minibatches:
-            raise ValueError(f"num_minibatches: must divide num_envs={self.num_envs}, got {self.num_minibatches}")
+            raise ConfigError(f"num_envs: must be a multiple of num_minibatches ({self.num_minibatches}), "
+                              f"got {self.num_envs}")
         check_positive("learning_rate", self.learning_rate)
         check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)
         check_positive("clip_coef", self.clip_coef)
         check_positive("checkpoint_every_s", self.checkpoint_every_s)
+
+
+def _first_difference(saved, given, path: str = ""):
+    """(dotted path, saved value, given value) of the first leaf where two settings trees differ, or None."""
+    if isinstance(saved, dict) and isinstance(given, dict):
+        for key in sorted(set(saved) | set(given), key=str):
+            found = _first_difference(saved.get(key), given.get(key), f"{path}.{key}" if path else str(key))
+            if found:
+                return found
+        return None
+    if isinstance(saved, (list, tuple)) and isinstance(given, (list, tuple)) and len(saved) == len(given):
+        for index, (a, b) in enumerate(zip(saved, given)):
+            found = _first_difference(a, b, f"{path}[{index}]")
+            if found:
+                return found
+        return None
+    return None if saved == given else (path, saved, given)
 
 
 def to_torch(obs: dict[str, np.ndarray], keys) -> dict[str, torch.Tensor]:
@@ -105,6 +123,7 @@ class PPOTrainer:
         self.update = 0
         self.global_step = 0
         self.wall_time_s = 0.0
+        self.step_budget_note: str | None = None  # set by resume() when --steps changed
         obs, _ = env.reset(seed=config.seed)
         self.obs = to_torch(obs, self.keys)
         self.max_humans = self.obs["spatial_edges"].shape[1]
@@ -223,8 +242,18 @@ class PPOTrainer:
         )
 
     # ------------------------------------------------------------------- checkpoint/resume
+    def run_settings(self) -> dict:
+        """What a resumed run must share with the saved one to continue it: the model, the
+        scenario, the teacher and the PPO settings (not the step budget, the checkpoint cadence or
+        whether checkpoints are kept)."""
+        ppo = {key: value for key, value in to_dict(self.config).items()
+               if key not in ("checkpoint_every_s", "keep_checkpoints")}
+        return {"ppo": ppo, **{key: self.meta.get(key) for key in ("model", "scenario", "safety_layer", "imitation")}}
+
     def state_dict(self) -> dict:
         return {
+            "settings": self.run_settings(),
+            "total_steps": self.total_steps,
             "network": self.network.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "generator": self.generator.get_state(),
@@ -287,10 +316,26 @@ class PPOTrainer:
         try:
             state = torch.load(self.resume_path, weights_only=True)
         except Exception as error:  # torch raises several types for a damaged file
-            raise ValueError(f"{self.resume_path}: cannot resume from a corrupt trainer state ({error})") from None
+            raise ConfigError(f"{self.resume_path}: cannot resume from a corrupt trainer state "
+                              f"({type(error).__name__}: {error})") from None
+        if "settings" in state:  # trainer states before session 10 did not record them
+            difference = _first_difference(state["settings"], self.run_settings())
+            if difference:
+                path, saved, given = difference
+                raise ConfigError(f"--resume: the run in {self.out_dir} was started with {path} = {saved!r}, "
+                                  f"not {given!r}; resume it with the same settings (only --steps may change)")
         self.load_state_dict(state)
+        self.step_budget_note = self.resumed_step_budget_note(state.get("total_steps"))
         self.truncate_log(self.out_dir / "log.csv", self.update)
         return True
+
+    def resumed_step_budget_note(self, state_total_steps: int | None) -> str | None:
+        """A note when --steps differs from the saved run's: the learning rate's linear decay spans
+        the step budget, so the continued run is not the uninterrupted run of either budget."""
+        if state_total_steps is None or state_total_steps == self.total_steps or not self.config.anneal_learning_rate:
+            return None
+        return (f"note: --steps {self.total_steps:,} against the saved run's {state_total_steps:,}: the learning "
+                "rate's linear decay now spans the new budget (not identical to an uninterrupted run)")
 
     @staticmethod
     def truncate_log(path: Path, last_update: int) -> None:

@@ -93,3 +93,33 @@ def test_training_improves_return_on_a_tiny_scenario(tmp_path):
     after = _deterministic_return(trainer.network)
     assert len(rows) == 200 and np.isfinite([r["episode_return"] for r in rows]).any()
     assert after > before + 1.0, (before, after)
+
+
+def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resumes_in_one_line(tmp_path, capsys):
+    from conav_drake.cli import main
+
+    run = ["train", "--model", "v1", "--scenario", "circle_crossing", "--humans", "2", "--num-envs", "2",
+           "--out", str(tmp_path / "run"), "--no-progress"]
+    assert main([*run, "--steps", "64"]) == 0
+    printed = capsys.readouterr().out
+    assert "--steps 64: trains 60 env steps, 1 whole updates of 60" in printed
+    assert "trainable parameters (spatial_edge" in printed  # the per-block breakdown
+    for changed, message in ((["--humans", "3"], "started with scenario.humans = 2, not 3"),
+                             (["--model", "dsrnn"], "started with model = 'v1', not 'dsrnn'"),
+                             (["--seed", "1"], "started with ppo.seed = 0, not 1"),
+                             (["--learning-rate", "0.01"], "started with ppo.learning_rate = 0.0003, not 0.01")):
+        argv = [*run, "--steps", "64", "--resume", *changed]
+        assert main(argv) == 2, changed
+        assert message in capsys.readouterr().err
+    assert main([*run, "--steps", "128", "--resume"]) == 0  # a larger budget continues, with a note
+    assert "the learning rate's linear decay now spans the new budget" in capsys.readouterr().out
+
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_bytes(b"not a checkpoint")
+    assert main(["evaluate", "--policy", str(garbage), "--scenario", "circle_crossing", "--episodes", "1"]) == 2
+    assert "not a readable safetensors file" in capsys.readouterr().err
+    assert main([*run[:-3], "--out", str(tmp_path / "other"), "--steps", "64", "--init", "models/policies/v2.safetensors"]) == 2
+    assert "architecture mismatch" in capsys.readouterr().err
+    (tmp_path / "run" / "trainer_state.pt").write_bytes(b"damaged")
+    assert main([*run, "--steps", "64", "--resume"]) == 2
+    assert "cannot resume from a corrupt trainer state" in capsys.readouterr().err
