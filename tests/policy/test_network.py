@@ -86,8 +86,9 @@ def test_parameter_counts_are_stable_and_near_the_paper():
     counts = {v: count_parameters(CoNavNetwork(NetworkConfig(variant=v))) for v in ("dsrnn", "v1", "v2")}
     assert counts == {"dsrnn": 471_685, "v1": 620_485, "v2": 811_909}
     assert abs(counts["v1"] - 613_294) / 613_294 < 0.02  # paper, Sec. 4.2.1
-    # Paper, Sec. 4.2.2: V2 has the lidar edge also going into the node (lidar_path, +37k); with
-    # the paper's path alone it is within 2 % (774,981).
+    # Paper, Sec. 4.2.2 / Fig. 5: V2's lidar edge joins the attention only (lidar_path "attention",
+    # 774,981, within 2 %); our default also feeds it to the node RNN ("attention_and_node", +37k,
+    # docs/policy.md, session 3), and the shipped V2's waypoint inputs add more (817,861).
     assert abs(counts["v2"] - 766_617) / 766_617 < 0.07
     paper_path = count_parameters(CoNavNetwork(NetworkConfig(variant="v2", lidar_path="attention")))
     assert abs(paper_path - 766_617) / 766_617 < 0.02
