@@ -45,6 +45,9 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--learning-rate", type=float, default=3e-4)
     parser.add_argument("--epochs", type=int, default=5, help="PPO epochs per update")
+    parser.add_argument("--entropy-coef", type=float, default=0.0,
+                        help="weight of PPO's entropy bonus (DS-RNN's default 0.0; the policy's log-std is a "
+                             "state-independent parameter, so the bonus acts on it alone)")
     parser.add_argument("--checkpoint-minutes", type=float, default=5.0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--keep-checkpoints", action="store_true",
@@ -105,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         num_envs=args.num_envs,
         learning_rate=args.learning_rate,
         update_epochs=args.epochs,
+        entropy_coef=args.entropy_coef,
         seed=args.seed,
         torch_threads=args.threads,
         checkpoint_every_s=60.0 * args.checkpoint_minutes,

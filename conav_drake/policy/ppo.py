@@ -67,6 +67,7 @@ class PPOConfig:
         check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)
         check_positive("clip_coef", self.clip_coef)
+        check_range("entropy_coef", self.entropy_coef, 0.0, 1.0)
         check_positive("checkpoint_every_s", self.checkpoint_every_s)
 
 

@@ -114,6 +114,13 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert main([*run, "--steps", "128", "--resume"]) == 0  # a larger budget continues, with a note
     assert "the learning rate's linear decay now spans the new budget" in capsys.readouterr().out
 
+    from conav_drake.policy.checkpoint import read_metadata
+
+    assert main([*run[:-3], "--out", str(tmp_path / "bonus"), "--steps", "64", "--entropy-coef", "0.01", "--no-progress"]) == 0
+    assert read_metadata(tmp_path / "bonus" / "policy.safetensors")["training"]["ppo"]["entropy_coef"] == 0.01
+    assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--entropy-coef", "-1"]) == 2
+    assert "entropy_coef: must be in [0.0, 1.0], got -1.0" in capsys.readouterr().err
+
     garbage = tmp_path / "garbage.safetensors"
     garbage.write_bytes(b"not a checkpoint")
     assert main(["evaluate", "--policy", str(garbage), "--scenario", "circle_crossing", "--episodes", "1"]) == 2
