@@ -205,14 +205,13 @@ def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDia
 def _check_policy_name(policy: str) -> None:
     """A scripted policy, a shipped model or an existing .safetensors file, else a ConfigError
     listing them (before anything is built)."""
-    from conav_drake.policy.shipped import SHIPPED_MODELS
+    from conav_drake.policy.shipped import SHIPPED_MODELS, unknown_policy_error
     from conav_drake.world.policies import SCRIPTED_POLICIES
 
     if policy in SCRIPTED_POLICIES or policy in SHIPPED_MODELS:
         return
     if not (policy.endswith(".safetensors") and Path(policy).is_file()):
-        raise ConfigError(f"policy: must be a scripted policy {list(SCRIPTED_POLICIES)}, a shipped model "
-                          f"{list(SHIPPED_MODELS)} or an existing .safetensors checkpoint, got {policy!r}")
+        raise unknown_policy_error(policy)
 
 
 def _yaml_problem(path: Path) -> str | None:
@@ -561,7 +560,7 @@ def control_chain_seconds(built: CoNavDiagram, scan_period_s: float) -> list[flo
 
 def _tick_latencies(built: CoNavDiagram) -> dict:
     """Wall time per control tick of the sensing-to-command chain (systems that record it)."""
-    names = ("rear_lidar", "leg_detector", "gait_ekf", "conav_policy", "safety_filter", "safety_stop")
+    names = (*CONTROL_CHAIN, "safety_stop")
     per_stage = {n: np.asarray(built.systems[n].tick_seconds) for n in names if n in built.systems and hasattr(built.systems[n], "tick_seconds")}
     if not per_stage:
         return {}

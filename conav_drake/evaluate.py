@@ -188,8 +188,9 @@ def run_drake_episodes(config, episodes: int, progress: bool = False, workers: i
 
     Returns per-episode arrays (as `run_episodes`) and diagram-only figures: the filter's
     intervention rate per tick, the real-time factor, the per-stage tick latency p99 (ms, the
-    largest episode p99), the control chain's p99 over all ticks (ms) and the in-loop patient estimate's errors (episode means of run_episode's RMSEs and along-track error;
-    NaN where nothing was tracked or the perception is the ground truth's). Each episode depends
+    largest episode p99), the control chain's p99 over all ticks (ms) and the in-loop patient
+    estimate's errors (episode means of run_episode's RMSEs and along-track error; NaN where
+    nothing was tracked or the perception is the ground truth's). Each episode depends
     only on its seed, so the outcomes do not depend on `workers`; the timings are each process's
     own, measured while the other workers load the machine.
     """

@@ -142,7 +142,7 @@ class AblationConfig:
                     raise ConfigError(
                         f"{field}.obstacle_margin_m: {config.obstacle_margin_m} m is not above {name}'s static "
                         f"collision distance (reward.static_distance_m = {static} m), so it would steer the robot "
-                        f"into a static collision; use e.g. {static + SafetyFilterConfig.obstacle_margin_m:g}"
+                        f"into a static collision; use e.g. {SafetyFilterConfig.for_scenario(scenario).obstacle_margin_m:g}"
                     )
                 if not math.isclose(config.dt_s, scenario.dt_s):
                     raise ConfigError(f"{field}.dt_s: {config.dt_s} s is not {name}'s control tick ({scenario.dt_s} s)")

@@ -17,7 +17,7 @@ import torch
 from conav_drake.config import ConfigError
 from conav_drake.policy.checkpoint import load_policy
 from conav_drake.policy.network import CoNavNetwork, reset_hidden
-from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
+from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint, unknown_policy_error
 
 
 class LearnedPolicy:
@@ -109,12 +109,7 @@ def checkpoint_path(name_or_path: str) -> Path:
         return path
     path = Path(name_or_path)
     if path.suffix != ".safetensors":
-        from conav_drake.world.policies import SCRIPTED_POLICIES
-
-        raise ConfigError(
-            f"policy: {name_or_path!r} is neither a scripted policy {list(SCRIPTED_POLICIES)}, a shipped model "
-            f"{list(SHIPPED_MODELS)}, nor a .safetensors checkpoint"
-        )
+        raise unknown_policy_error(name_or_path)
     return path
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from conav_drake.config import ConfigError
+
 SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
 # v1_deploy: V1 fine-tuned to run behind the safety layer (docs/policy.md, session 9).
 SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy")
@@ -12,3 +14,11 @@ SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy")
 def shipped_checkpoint(name: str) -> Path:
     """Where the shipped model `name` (one of SHIPPED_MODELS) lies, whatever the working directory."""
     return SHIPPED_POLICIES_DIR / f"{name}.safetensors"
+
+
+def unknown_policy_error(name: str) -> ConfigError:
+    """The error for a `--policy` / `policy:` value that names no policy, listing what it may be."""
+    from conav_drake.world.policies import SCRIPTED_POLICIES
+
+    return ConfigError(f"policy: must be a scripted policy {list(SCRIPTED_POLICIES)}, a shipped model "
+                       f"{list(SHIPPED_MODELS)} or an existing .safetensors checkpoint, got {name!r}")
