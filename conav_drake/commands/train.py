@@ -57,6 +57,13 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--beta-decay-fraction", type=float,
                         help="with --imitate: share of the steps over which the teacher's share of actions "
                         "falls to 0 (default 0.5)")
+    parser.add_argument("--beta-start", type=float,
+                        help="with --imitate: the teacher's share of actions at the start (default 1.0)")
+    parser.add_argument("--contact-weight", type=float, metavar="W",
+                        help="with --imitate: steps whose hands-handle distance exceeds --contact-weight-distance "
+                        "count 1 + W times in the imitation loss (default 0: a plain mean)")
+    parser.add_argument("--contact-weight-distance", type=float, metavar="M",
+                        help="with --imitate: the distance for --contact-weight (default 0.12 m)")
     parser.add_argument("--filter", action="store_true",
                         help="train with the OSQP safety filter in the loop (the world executes the filtered command)")
     parser.add_argument("--stop", action="store_true",
@@ -138,16 +145,19 @@ def run(args: argparse.Namespace) -> int:
 
         init_meta = load_weights_into(network, args.init)
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
-    if args.beta_decay_fraction is not None and not args.imitate:
-        raise ConfigError("--beta-decay-fraction: applies to --imitate only")
+    imitation_options = {"beta_decay_fraction": args.beta_decay_fraction, "beta_start": args.beta_start,
+                         "contact_weight": args.contact_weight, "contact_weight_distance_m": args.contact_weight_distance}
+    imitation_options = {key: value for key, value in imitation_options.items() if value is not None}
+    if imitation_options and not args.imitate:
+        option = "--" + next(iter(imitation_options)).removesuffix("_m").replace("_", "-")
+        raise ConfigError(f"{option}: applies to --imitate only")
     if args.imitate:
         from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer
 
-        schedule = {} if args.beta_decay_fraction is None else {"beta_decay_fraction": args.beta_decay_fraction}
         try:
-            imitation = ImitationConfig(teacher=args.imitate, **schedule)
+            imitation = ImitationConfig(teacher=args.imitate, **imitation_options)
         except ValueError as error:
-            raise ConfigError(f"--imitate/--beta-decay-fraction: {error}") from None
+            raise ConfigError(f"--imitate: {error}") from None
         trainer = ImitationTrainer(env, network, config, args.steps, args.out, imitation=imitation, meta=meta)
     else:
         trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)

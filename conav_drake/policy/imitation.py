@@ -10,7 +10,11 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
   actions lead to and learns the teacher's answer there (DAgger, Ross et al. 2011, online form);
 - loss per minibatch: mean squared error between the network's mean and the teacher's action,
   plus `value_coef` times the critic's squared error to the GAE returns of the executed actions,
-  so PPO fine-tuning starts with a critic that already knows the task.
+  so PPO fine-tuning starts with a critic that already knows the task;
+- optionally (`contact_weight` > 0) a weighted mean: a step whose hands-handle distance exceeds
+  `contact_weight_distance_m` counts 1 + contact_weight times. Those steps follow a patient's
+  pause (docs/policy.md, session 11): about 0.3 % of the data, where the teacher brakes and a
+  plainly averaged student only half-brakes and loses the patient a step later.
 
 Everything else (whole-sequence minibatches, logging, checkpoints, bit-exact `--resume`) is
 PPOTrainer's. The checkpoint it writes is an ordinary policy checkpoint: `conav train --init`.
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import torch
 
 from conav_drake.config import check_range
@@ -32,6 +37,8 @@ class ImitationConfig:
     beta_start: float = 1.0
     beta_end: float = 0.0
     beta_decay_fraction: float = 0.5
+    contact_weight: float = 0.0  # extra weight of steps with the patient far from the handle
+    contact_weight_distance_m: float = 0.12
 
     def __post_init__(self) -> None:
         from conav_drake.world.policies import SCRIPTED_POLICIES
@@ -41,6 +48,8 @@ class ImitationConfig:
         check_range("beta_start", self.beta_start, 0.0, 1.0)
         check_range("beta_end", self.beta_end, 0.0, 1.0)
         check_range("beta_decay_fraction", self.beta_decay_fraction, 1e-9, 1.0)
+        check_range("contact_weight", self.contact_weight, 0.0, 1e4)
+        check_range("contact_weight_distance_m", self.contact_weight_distance_m, 0.0, 1.0)
 
 
 class ImitationTrainer(PPOTrainer):
@@ -53,6 +62,7 @@ class ImitationTrainer(PPOTrainer):
         super().__init__(env, network, config, total_steps, out_dir, meta={**(meta or {}), "imitation": dataclasses.asdict(self.imitation)})
         self.teacher = make_policy(self.imitation.teacher, env.world)
         self._labels: list[torch.Tensor] = []
+        self._weights: list[torch.Tensor] = []
 
     @property
     def beta(self) -> float:
@@ -65,17 +75,27 @@ class ImitationTrainer(PPOTrainer):
         observation = {key: value.numpy() for key, value in obs.items()}
         label = torch.as_tensor(self.teacher(observation), dtype=out.mean.dtype)
         self._labels.append(label)
+        self._weights.append(self.sample_weight(out.mean.dtype))
         use_teacher = torch.rand(label.shape[0], generator=self.generator) < self.beta
         return torch.where(use_teacher[:, None], label, out.mean)
 
+    def sample_weight(self, dtype) -> torch.Tensor:
+        """(B,) each step's weight in the imitation loss, from the world's true hands-handle distance."""
+        world = self.teacher.world
+        distance = torch.as_tensor(np.linalg.norm(world.patient_position - world.handle_position(), axis=-1), dtype=dtype)
+        m = self.imitation
+        return 1.0 + m.contact_weight * (distance > m.contact_weight_distance_m).to(dtype)
+
     def collect_rollout(self) -> dict:
-        self._labels = []
+        self._labels, self._weights = [], []
         batch = super().collect_rollout()
         batch["labels"] = torch.stack(self._labels)
+        batch["label_weights"] = torch.stack(self._weights)
         return batch
 
     def minibatch_loss(self, batch, envs, mean, log_std, new_values):
-        action_loss = (mean - batch["labels"][:, envs]).pow(2).sum(-1).mean()
+        weights = batch["label_weights"][:, envs]
+        action_loss = (weights * (mean - batch["labels"][:, envs]).pow(2).sum(-1)).sum() / weights.sum()
         value_loss = 0.5 * (new_values - batch["returns"][:, envs]).pow(2).mean()
         loss = action_loss + self.config.value_coef * value_loss
         return loss, {"imitation_loss": action_loss.item(), "value_loss": value_loss.item()}

@@ -69,3 +69,23 @@ def test_bad_imitation_config():
         ImitationConfig(teacher="oracle")
     with pytest.raises(Exception, match="beta_decay_fraction"):
         ImitationConfig(beta_decay_fraction=0.0)
+
+
+def test_contact_weight_marks_the_steps_with_the_patient_away_from_the_handle(tmp_path):
+    trainer = make_imitation(tmp_path, total_steps=32, contact_weight=9.0, contact_weight_distance_m=0.12)
+    world = trainer.teacher.world
+    world.patient_position[:] = world.handle_position()
+    world.patient_position[1, 0] += 0.2  # this patient 0.2 m off the handle
+    world.patient_position[2, 1] += 0.1  # this one within the distance
+    assert trainer.sample_weight(torch.float32).tolist() == [1.0, 10.0, 1.0, 1.0]
+
+
+def test_the_weighted_imitation_loss_on_a_hand_computed_example(tmp_path):
+    trainer = make_imitation(tmp_path, total_steps=32, contact_weight=3.0)
+    labels = torch.zeros(1, 2, 2)
+    mean = torch.tensor([[[1.0, 0.0], [0.0, 2.0]]])  # squared errors 1 and 4
+    batch = {"labels": labels, "label_weights": torch.tensor([[1.0, 4.0]]), "returns": torch.zeros(1, 2)}
+    loss, diagnostics = trainer.minibatch_loss(batch, torch.tensor([0, 1]), mean, None, torch.zeros(1, 2))
+    assert diagnostics["imitation_loss"] == pytest.approx((1 * 1 + 4 * 4) / 5)
+    assert diagnostics["value_loss"] == 0.0
+    assert loss.item() == pytest.approx(17 / 5)

@@ -120,6 +120,14 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert read_metadata(tmp_path / "bonus" / "policy.safetensors")["training"]["ppo"]["entropy_coef"] == 0.01
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--entropy-coef", "-1"]) == 2
     assert "entropy_coef: must be in [0.0, 1.0], got -1.0" in capsys.readouterr().err
+    assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--contact-weight", "5"]) == 2
+    assert "--contact-weight: applies to --imitate only" in capsys.readouterr().err
+    weighted = [*run[:-3], "--out", str(tmp_path / "weighted"), "--steps", "64", "--imitate", "guide", "--no-progress"]
+    assert main([*weighted, "--contact-weight", "-5"]) == 2
+    assert "contact_weight: must be in [0.0, 10000.0], got -5.0" in capsys.readouterr().err
+    assert main([*weighted, "--contact-weight", "5", "--beta-start", "0.5"]) == 0
+    recorded = read_metadata(tmp_path / "weighted" / "policy.safetensors")["training"]["imitation"]
+    assert (recorded["contact_weight"], recorded["beta_start"]) == (5.0, 0.5)
 
     garbage = tmp_path / "garbage.safetensors"
     garbage.write_bytes(b"not a checkpoint")
