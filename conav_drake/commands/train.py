@@ -37,6 +37,9 @@ def add_parser(subparsers) -> None:
                         help="override whether the robot node also gives g_r - p_r (observation.goal_offset)")
     parser.add_argument("--patient-offset", choices=("yes", "no"),
                         help="override whether the patient edge also reads hands - handle (observation.patient_offset)")
+    parser.add_argument("--patient-path", choices=("attention", "attention_and_node"),
+                        help="where V1/V2's patient edge goes: the attention only (default, the paper's) or also "
+                        "straight into the node RNN (NetworkConfig.patient_path)")
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
@@ -129,7 +132,11 @@ def run(args: argparse.Namespace) -> int:
         from conav_drake.control.world_adapter import SafetyLayerEnv
 
         env = SafetyLayerEnv(env, SafetyFilterConfig.for_scenario(scenario) if args.filter else None, stop_before_contact_loss() if args.stop else None)
-    network = make_network_for(env, args.model)
+    overrides = {} if args.patient_path is None else {"patient_path": args.patient_path}
+    try:
+        network = make_network_for(env, args.model, overrides)
+    except ConfigError as error:
+        raise ConfigError(f"--patient-path: {error}") from None
     meta = {
         "command": "conav train " + " ".join(
             f"--{k.replace('_', '-')}" + ("" if v is True else f" {v}") for k, v in vars(args).items()

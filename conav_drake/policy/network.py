@@ -39,7 +39,8 @@ OBSERVATION_KEYS = {
 }
 
 
-LIDAR_PATHS = ("attention", "attention_and_node")
+# Where an edge's output goes: the attention only, or also straight into RNN_n's input.
+EDGE_PATHS = ("attention", "attention_and_node")
 
 
 @dataclasses.dataclass
@@ -63,6 +64,10 @@ class NetworkConfig:
     # RNN_p also reads the "patient_offset" observation (hands - handle) beside v_p
     # (ObservationConfig.patient_offset): its input has 4 entries instead of 2.
     patient_offset: bool = False
+    # Where V1/V2's patient edge s_p goes, as lidar_path: "attention" (the paper's Fig. 4) or
+    # "attention_and_node" (also into RNN_n's input, so the hands-handle offset after a pause is
+    # not diluted by the softmax over the humans; docs/policy.md, session 11).
+    patient_path: str = "attention"
     # Exploration std exp(-1.5) = 0.22 m/s: larger noise breaks contact within a step or two
     # (measured: std 0.4 loses contact in 99 % of episodes even when the mean heads to the goal).
     initial_log_std: float = -1.5
@@ -82,8 +87,9 @@ class NetworkConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:
                 raise ConfigError(f"{name}: must be a positive integer, got {value!r}")
-        if self.lidar_path not in LIDAR_PATHS:
-            raise ConfigError(f"lidar_path: must be one of {list(LIDAR_PATHS)}, got {self.lidar_path!r}")
+        for name in ("lidar_path", "patient_path"):
+            if getattr(self, name) not in EDGE_PATHS:
+                raise ConfigError(f"{name}: must be one of {list(EDGE_PATHS)}, got {getattr(self, name)!r}")
         if self.variant not in OBSERVATION_KEYS:
             raise ConfigError(f"variant: must be one of {list(OBSERVATION_KEYS)}, got {self.variant!r}")
         check_positive("exp(initial_log_std)", math.exp(self.initial_log_std))
@@ -91,6 +97,8 @@ class NetworkConfig:
             raise ConfigError(f"patient_offset: must be true or false, got {self.patient_offset!r}")
         if self.patient_offset and not self.uses_patient:
             raise ConfigError(f"patient_offset: variant {self.variant!r} has no patient edge")
+        if self.patient_path != "attention" and not self.uses_patient:
+            raise ConfigError(f"patient_path: variant {self.variant!r} has no patient edge")
 
     @property
     def uses_patient(self) -> bool:
@@ -151,7 +159,10 @@ class CoNavNetwork(nn.Module):
         node_inputs = 2
         if c.uses_lidar and c.lidar_path == "attention_and_node":
             self.lidar_embed = nn.Sequential(nn.Linear(c.edge_rnn_size, c.node_embedding_size), nn.ReLU())
-            node_inputs = 3
+            node_inputs += 1
+        if c.uses_patient and c.patient_path == "attention_and_node":
+            self.patient_embed = nn.Sequential(nn.Linear(c.edge_rnn_size, c.node_embedding_size), nn.ReLU())
+            node_inputs += 1
         self.node = nn.GRUCell(node_inputs * c.node_embedding_size, c.node_rnn_size)  # RNN_n
         self.actor = nn.Sequential(
             nn.Linear(c.node_rnn_size, c.head_size), nn.Tanh(), nn.Linear(c.head_size, c.head_size), nn.Tanh()
@@ -231,6 +242,8 @@ class CoNavNetwork(nn.Module):
         node_inputs = [self.attention_embed(torch.cat([att, s_r], dim=1)), self.node_embed(obs["robot_node"])]
         if c.uses_lidar and c.lidar_path == "attention_and_node":
             node_inputs.append(self.lidar_embed(s_s))
+        if c.uses_patient and c.patient_path == "attention_and_node":
+            node_inputs.append(self.patient_embed(s_p))
         o = self.node(torch.cat(node_inputs, dim=1), hidden["node"])
         new_hidden["node"] = o
         return PolicyOutput(

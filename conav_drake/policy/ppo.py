@@ -244,12 +244,13 @@ class PPOTrainer:
 
     # ------------------------------------------------------------------- checkpoint/resume
     def run_settings(self) -> dict:
-        """What a resumed run must share with the saved one to continue it: the model, the
-        scenario, the teacher and the PPO settings (not the step budget, the checkpoint cadence or
+        """What a resumed run must share with the saved one to continue it: the model and its
+        network settings, the scenario, the teacher and the PPO settings (not the step budget, the checkpoint cadence or
         whether checkpoints are kept)."""
         ppo = {key: value for key, value in to_dict(self.config).items()
                if key not in ("checkpoint_every_s", "keep_checkpoints")}
-        return {"ppo": ppo, **{key: self.meta.get(key) for key in ("model", "scenario", "safety_layer", "imitation")}}
+        return {"ppo": ppo, "network": to_dict(self.network.config),
+                **{key: self.meta.get(key) for key in ("model", "scenario", "safety_layer", "imitation")}}
 
     def state_dict(self) -> dict:
         return {

@@ -109,6 +109,37 @@ def test_lidar_path_feeds_the_node_only_when_asked():
 
 
 @pytest.mark.parametrize("variant", ["v1", "v2"])
+def test_patient_path_feeds_the_patient_edge_to_the_node_only_when_asked(variant):
+    gen = torch.Generator().manual_seed(7)
+    torch.manual_seed(0)
+    paper = CoNavNetwork(NetworkConfig(variant=variant, patient_offset=True))
+    torch.manual_seed(0)
+    network = CoNavNetwork(NetworkConfig(variant=variant, patient_offset=True, patient_path="attention_and_node"))
+    assert not hasattr(paper, "patient_embed") and hasattr(network, "patient_embed")
+    # The embedding (H -> E, with bias) and RNN_n's wider input (E more columns in its 3 gates).
+    c = network.config
+    extra = c.edge_rnn_size * c.node_embedding_size + c.node_embedding_size + 3 * c.node_rnn_size * c.node_embedding_size
+    assert count_parameters(network) - count_parameters(paper) == extra
+    obs = make_obs(gen)
+    obs["patient_offset"] = torch.zeros(BATCH, 2)
+    hidden = network.initial_hidden(BATCH, HUMANS)
+    # With the attention's weight on the patient forced to zero, the offset still reaches the action.
+    with torch.no_grad():
+        network.key.weight.zero_()
+        network.query.weight.zero_()
+    obs["visible_mask"] = torch.ones_like(obs["visible_mask"])
+    still = network(obs, hidden)
+    obs["patient_offset"] = torch.full((BATCH, 2), 0.2)
+    moved = network(obs, hidden)
+    assert torch.allclose(moved.attention, still.attention)
+    assert not torch.allclose(moved.mean, still.mean)
+    with pytest.raises(ConfigError, match="patient_path: must be one of"):
+        NetworkConfig(variant=variant, patient_path="node")
+    with pytest.raises(ConfigError, match="patient_path: variant 'dsrnn' has no patient edge"):
+        NetworkConfig(variant="dsrnn", patient_path="attention_and_node")
+
+
+@pytest.mark.parametrize("variant", ["v1", "v2"])
 def test_the_patient_offset_joins_the_patient_edges_input(variant):
     gen = torch.Generator().manual_seed(6)
     torch.manual_seed(0)

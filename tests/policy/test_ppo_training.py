@@ -107,7 +107,9 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     for changed, message in ((["--humans", "3"], "started with scenario.humans = 2, not 3"),
                              (["--model", "dsrnn"], "started with model = 'v1', not 'dsrnn'"),
                              (["--seed", "1"], "started with ppo.seed = 0, not 1"),
-                             (["--learning-rate", "0.01"], "started with ppo.learning_rate = 0.0003, not 0.01")):
+                             (["--learning-rate", "0.01"], "started with ppo.learning_rate = 0.0003, not 0.01"),
+                             (["--patient-path", "attention_and_node"],
+                              "started with network.patient_path = 'attention', not 'attention_and_node'")):
         argv = [*run, "--steps", "64", "--resume", *changed]
         assert main(argv) == 2, changed
         assert message in capsys.readouterr().err
@@ -120,6 +122,9 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert read_metadata(tmp_path / "bonus" / "policy.safetensors")["training"]["ppo"]["entropy_coef"] == 0.01
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--entropy-coef", "-1"]) == 2
     assert "entropy_coef: must be in [0.0, 1.0], got -1.0" in capsys.readouterr().err
+    assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--model", "dsrnn",
+                 "--patient-path", "attention_and_node"]) == 2
+    assert "--patient-path: patient_path: variant 'dsrnn' has no patient edge" in capsys.readouterr().err
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--contact-weight", "5"]) == 2
     assert "--contact-weight: applies to --imitate only" in capsys.readouterr().err
     weighted = [*run[:-3], "--out", str(tmp_path / "weighted"), "--steps", "64", "--imitate", "guide", "--no-progress"]
