@@ -39,7 +39,8 @@ PAPER_ROWS = [
 ]
 
 CELLS = {
-    1: [("dsrnn", "circle_crossing", h) for h in (5, 10, 17)] + [("v1", "circle_crossing", h) for h in (5, 10, 17)],
+    # v1_offset: V1's network also reading the hands-handle and goal offsets (docs/policy.md, session 11).
+    1: [(model, "circle_crossing", h) for model in ("dsrnn", "v1", "v1_offset") for h in (5, 10, 17)],
     # Table 2's scenes: SOADRL's (its baseline) static obstacles among crossing humans, i.e. the
     # ward hall with furniture; V1, blind to the map, measures what V2's lidar edge adds. V2 in
     # the corridor too, the issue's scene, which defeats even the privileged teacher (docs/world.md).

@@ -7,8 +7,9 @@ from pathlib import Path
 from conav_drake.config import ConfigError
 
 SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
-# v1_deploy: V1 fine-tuned to run behind the safety layer (docs/policy.md, session 9).
-SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy")
+# v1_deploy: V1 fine-tuned to run behind the safety layer (docs/policy.md, session 9); v1_offset:
+# V1's network also reading the hands-handle and goal offsets, contact-weighted imitation (session 11).
+SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy", "v1_offset")
 
 
 def shipped_checkpoint(name: str) -> Path:
