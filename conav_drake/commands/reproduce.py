@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from conav_drake.reproduce import CELLS
+
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -18,7 +20,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--table", type=int, choices=(1, 2), required=True)
     parser.add_argument("--episodes", type=int, default=500, help="episodes per cell")
     parser.add_argument("--seed", type=int, default=1000, help="evaluation seed (training uses others)")
-    parser.add_argument("--models", nargs="+", choices=("dsrnn", "v1", "v2"), help="only these models")
+    parser.add_argument("--models", nargs="+", choices=sorted({model for cells in CELLS.values() for model, _, _ in cells}),
+                        help="only these models")
     parser.add_argument("--crowd", nargs="+", choices=("reacts", "ignores"), default=["reacts", "ignores"],
                         help="humans that avoid the robot and patient, that do not (DS-RNN), or both (default)")
     parser.add_argument("--markdown", type=Path, help="write the markdown table here")
