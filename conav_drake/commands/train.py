@@ -132,11 +132,13 @@ def run(args: argparse.Namespace) -> int:
         from conav_drake.control.world_adapter import SafetyLayerEnv
 
         env = SafetyLayerEnv(env, SafetyFilterConfig.for_scenario(scenario) if args.filter else None, stop_before_contact_loss() if args.stop else None)
-    overrides = {} if args.patient_path is None else {"patient_path": args.patient_path}
-    try:
-        network = make_network_for(env, args.model, overrides)
-    except ConfigError as error:
-        raise ConfigError(f"--patient-path: {error}") from None
+    if args.patient_path is None:
+        network = make_network_for(env, args.model)
+    else:
+        try:
+            network = make_network_for(env, args.model, {"patient_path": args.patient_path})
+        except ConfigError as error:
+            raise ConfigError(f"--patient-path: {error}") from None
     meta = {
         "command": "conav train " + " ".join(
             f"--{k.replace('_', '-')}" + ("" if v is True else f" {v}") for k, v in vars(args).items()
@@ -152,20 +154,23 @@ def run(args: argparse.Namespace) -> int:
 
         init_meta = load_weights_into(network, args.init)
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
-    imitation_options = {"beta_decay_fraction": args.beta_decay_fraction, "beta_start": args.beta_start,
-                         "contact_weight": args.contact_weight, "contact_weight_distance_m": args.contact_weight_distance}
-    imitation_options = {key: value for key, value in imitation_options.items() if value is not None}
-    if imitation_options and not args.imitate:
-        option = "--" + next(iter(imitation_options)).removesuffix("_m").replace("_", "-")
-        raise ConfigError(f"{option}: applies to --imitate only")
+    # ImitationConfig's field for each imitation option, so an error names the option typed.
+    flags = {"--beta-decay-fraction": "beta_decay_fraction", "--beta-start": "beta_start",
+             "--contact-weight": "contact_weight", "--contact-weight-distance": "contact_weight_distance_m"}
+    given = {flag: getattr(args, flag[2:].replace("-", "_")) for flag in flags}
+    given = {flag: value for flag, value in given.items() if value is not None}
+    if given and not args.imitate:
+        raise ConfigError(f"{next(iter(given))}: applies to --imitate only")
     if args.imitate:
         from conav_drake.policy.imitation import ImitationConfig, ImitationTrainer
 
         try:
-            imitation = ImitationConfig(teacher=args.imitate, **imitation_options)
+            imitation = ImitationConfig(teacher=args.imitate, **{flags[flag]: value for flag, value in given.items()})
+            trainer = ImitationTrainer(env, network, config, args.steps, args.out, imitation=imitation, meta=meta)
         except ValueError as error:
-            raise ConfigError(f"--imitate: {error}") from None
-        trainer = ImitationTrainer(env, network, config, args.steps, args.out, imitation=imitation, meta=meta)
+            field = str(error).split(":", 1)[0]
+            flag = next((f for f, name in flags.items() if name == field), "--imitate")
+            raise ConfigError(f"{flag}: {error}") from None
     else:
         trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
     if args.resume and trainer.resume():

@@ -13,8 +13,9 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
   so PPO fine-tuning starts with a critic that already knows the task;
 - optionally (`contact_weight` > 0) a weighted mean: a step whose hands-handle distance exceeds
   `contact_weight_distance_m` counts 1 + contact_weight times. Those steps follow a patient's
-  pause (docs/policy.md, session 11): about 0.3 % of the data, where the teacher brakes and a
-  plainly averaged student only half-brakes and loses the patient a step later.
+  pause (docs/policy.md, session 11): about 0.5 % of the data, where the teacher brakes and a
+  plainly averaged student only half-brakes and loses the patient a step later. The logged
+  `imitation_loss` is then that weighted mean, not comparable with runs without the weight.
 
 Everything else (whole-sequence minibatches, logging, checkpoints, bit-exact `--resume`) is
 PPOTrainer's. The checkpoint it writes is an ordinary policy checkpoint: `conav train --init`.
@@ -61,6 +62,11 @@ class ImitationTrainer(PPOTrainer):
         self.imitation = imitation or ImitationConfig()
         super().__init__(env, network, config, total_steps, out_dir, meta={**(meta or {}), "imitation": dataclasses.asdict(self.imitation)})
         self.teacher = make_policy(self.imitation.teacher, env.world)
+        limit = env.world.config.reward.contact_distance_m
+        if self.imitation.contact_weight > 0 and self.imitation.contact_weight_distance_m >= limit:
+            # A larger distance ends the episode (contact lost), so no step would ever be weighted.
+            raise ValueError(f"contact_weight_distance_m: must be below the scenario's contact distance "
+                             f"{limit} m, got {self.imitation.contact_weight_distance_m}")
         self._labels: list[torch.Tensor] = []
         self._weights: list[torch.Tensor] = []
 

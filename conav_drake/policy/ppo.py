@@ -72,9 +72,12 @@ class PPOConfig:
 
 
 def _first_difference(saved, given, path: str = ""):
-    """(dotted path, saved value, given value) of the first leaf where two settings trees differ, or None."""
+    """(dotted path, saved value, given value) of the first leaf where two settings trees differ, or None.
+
+    A setting the saved run did not record is not compared: the state predates the setting, which
+    then did not exist, so the run had what is now its default."""
     if isinstance(saved, dict) and isinstance(given, dict):
-        for key in sorted(set(saved) | set(given), key=str):
+        for key in sorted(saved, key=str):
             found = _first_difference(saved.get(key), given.get(key), f"{path}.{key}" if path else str(key))
             if found:
                 return found

@@ -3,7 +3,7 @@
 `LearnedPolicy` wraps a `CoNavNetwork`: it keeps the recurrent state of B episodes, returns the
 deterministic mean action (as DS-RNN's test does) and keeps the critic's value and the attention
 weights of the last call for logging. `load_any_policy` resolves what a user types after
-`--policy`: a scripted policy's name, a shipped model name (v1, v2, dsrnn, v1_deploy:
+`--policy`: a scripted policy's name, a shipped model name (policy.shipped.SHIPPED_MODELS:
 models/policies/) or a checkpoint path.
 """
 

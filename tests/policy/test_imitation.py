@@ -1,5 +1,7 @@
 """Imitation warm start (DAgger): the network learns the teacher, the schedule, exact resume."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -18,9 +20,11 @@ def teacher_agreement(trainer: ImitationTrainer, batch: dict) -> float:
     return float(np.mean(np.linalg.norm((mean - batch["labels"]).numpy(), axis=-1)))
 
 
-def make_imitation(out_dir, total_steps, seed=0, **imitation):
+def make_imitation(out_dir, total_steps, seed=0, observation=None, **imitation):
     torch.manual_seed(seed)
     scenario = scenario_config("circle_crossing", humans=2, crowd_reacts=True)
+    if observation:
+        scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **observation))
     config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, learning_rate=3e-3)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
     network = make_network_for(env, "v1", TINY)
@@ -52,12 +56,15 @@ def test_with_beta_one_the_rollout_executes_the_teacher(tmp_path):
     assert torch.equal(batch["actions"], batch["labels"])
 
 
-def test_resume_is_identical_to_an_uninterrupted_run(tmp_path):
-    straight = make_imitation(tmp_path / "a", total_steps=4 * 32)
+# With a contact weight, at 2 cm so that some steps of the tiny run count more.
+@pytest.mark.parametrize("weighting", [{}, {"contact_weight": 3.0, "contact_weight_distance_m": 0.02}],
+                         ids=["plain", "contact_weight"])
+def test_resume_is_identical_to_an_uninterrupted_run(tmp_path, weighting):
+    straight = make_imitation(tmp_path / "a", total_steps=4 * 32, **weighting)
     straight.train(progress=False)
-    first = make_imitation(tmp_path / "b", total_steps=4 * 32)
+    first = make_imitation(tmp_path / "b", total_steps=4 * 32, **weighting)
     first.train(progress=False, stop_after_updates=2)
-    resumed = make_imitation(tmp_path / "b", total_steps=4 * 32)
+    resumed = make_imitation(tmp_path / "b", total_steps=4 * 32, **weighting)
     assert resumed.resume()
     resumed.train(progress=False)
     for (name, a), (_, b) in zip(straight.network.state_dict().items(), resumed.network.state_dict().items()):
@@ -89,3 +96,18 @@ def test_the_weighted_imitation_loss_on_a_hand_computed_example(tmp_path):
     assert diagnostics["imitation_loss"] == pytest.approx((1 * 1 + 4 * 4) / 5)
     assert diagnostics["value_loss"] == 0.0
     assert loss.item() == pytest.approx(17 / 5)
+
+
+def test_each_steps_weight_is_its_own_observations_distance(tmp_path):
+    # Noise-free offsets: the observation's hands - handle is the distance the weight reads.
+    trainer = make_imitation(tmp_path, total_steps=32, contact_weight=4.0, contact_weight_distance_m=0.02,
+                             observation={"patient_offset": True, "patient_offset_noise_m": 0.0})
+    batch = trainer.collect_rollout()
+    distance = batch["obs"]["patient_offset"].norm(dim=-1)
+    assert (distance > 0.02).any() and (distance <= 0.02).any()
+    assert torch.equal(batch["label_weights"], 1.0 + 4.0 * (distance > 0.02).float())
+
+
+def test_a_distance_the_episode_cannot_reach_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="contact_weight_distance_m: must be below the scenario's contact distance"):
+        make_imitation(tmp_path, total_steps=32, contact_weight=1.0, contact_weight_distance_m=0.25)

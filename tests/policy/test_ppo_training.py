@@ -26,6 +26,16 @@ def make_trainer(out_dir, total_steps, variant="v1", humans=3, seed=0, safety_la
     return PPOTrainer(env, network, config, total_steps=total_steps, out_dir=out_dir)
 
 
+def test_a_state_saved_before_a_setting_existed_resumes(tmp_path):
+    first = make_trainer(tmp_path, total_steps=2 * 32)
+    first.train(progress=False, stop_after_updates=1)
+    state = torch.load(first.resume_path, weights_only=True)
+    del state["settings"]["network"]  # as saved before the network settings were recorded
+    torch.save(state, first.resume_path)
+    resumed = make_trainer(tmp_path, total_steps=2 * 32)
+    assert resumed.resume() and resumed.update == 1
+
+
 @pytest.mark.parametrize("safety_layer", [False, True], ids=["plain", "filter_and_stop_in_the_loop"])
 def test_resume_is_identical_to_an_uninterrupted_run(tmp_path, safety_layer):
     straight = make_trainer(tmp_path / "a", total_steps=4 * 32, safety_layer=safety_layer)
@@ -129,7 +139,10 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert "--contact-weight: applies to --imitate only" in capsys.readouterr().err
     weighted = [*run[:-3], "--out", str(tmp_path / "weighted"), "--steps", "64", "--imitate", "guide", "--no-progress"]
     assert main([*weighted, "--contact-weight", "-5"]) == 2
-    assert "contact_weight: must be in [0.0, 10000.0], got -5.0" in capsys.readouterr().err
+    assert "--contact-weight: contact_weight: must be in [0.0, 10000.0], got -5.0" in capsys.readouterr().err
+    assert main([*weighted, "--contact-weight", "5", "--contact-weight-distance", "0.3"]) == 2
+    assert "--contact-weight-distance: contact_weight_distance_m: must be below the scenario's contact distance" \
+        in capsys.readouterr().err
     assert main([*weighted, "--contact-weight", "5", "--beta-start", "0.5"]) == 0
     recorded = read_metadata(tmp_path / "weighted" / "policy.safetensors")["training"]["imitation"]
     assert (recorded["contact_weight"], recorded["beta_start"]) == (5.0, 0.5)
