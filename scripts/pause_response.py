@@ -37,7 +37,7 @@ def pause_response(policy_name: str, scenario_name: str, humans: int, steps: int
     distance, toward, gap = [], [], []
     for _ in range(steps):
         action, label = policy(observation), teacher(observation)
-        offset = world.patient_position - world.handle_position()
+        offset = world.hands_offset()
         d = np.linalg.norm(offset, axis=-1)
         direction = offset / np.maximum(d, 1e-9)[:, None]
         distance.append(d)

@@ -87,8 +87,7 @@ class ImitationTrainer(PPOTrainer):
 
     def sample_weight(self, dtype) -> torch.Tensor:
         """(B,) each step's weight in the imitation loss, from the world's true hands-handle distance."""
-        world = self.teacher.world
-        distance = torch.as_tensor(np.linalg.norm(world.patient_position - world.handle_position(), axis=-1), dtype=dtype)
+        distance = torch.as_tensor(np.linalg.norm(self.teacher.world.hands_offset(), axis=-1), dtype=dtype)
         m = self.imitation
         return 1.0 + m.contact_weight * (distance > m.contact_weight_distance_m).to(dtype)
 

@@ -135,7 +135,7 @@ class PatientFollowPolicy:
         change = goal - w.robot_velocity
         size = np.linalg.norm(change, axis=-1, keepdims=True)
         goal = w.robot_velocity + change * np.minimum(1.0, self.max_step / np.where(size > 0, size, 1.0))
-        correction = (w.patient_position - w.handle_position()) / dt
+        correction = w.hands_offset() / dt
         return goal + correction
 
     def reset(self, done):

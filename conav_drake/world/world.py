@@ -197,6 +197,11 @@ class CoNavWorld:
         """(B, 2) the handle point: robot position + R(heading) @ HANDLE_IN_BASE[:2]."""
         return self.robot_position + rotate(self.robot_heading, _HANDLE_XY)
 
+    def hands_offset(self) -> np.ndarray:
+        """(B, 2) the patient's hands minus the handle point, world axes: d_pr's vector, and the
+        `patient_offset` observation before its noise."""
+        return self.patient_position - self.handle_position()
+
     def patient_body_position(self) -> np.ndarray:
         """(B, 2) the patient's body centre: PATIENT_REACH_M behind the hands, facing the robot."""
         return self.patient_position + rotate(self.robot_heading, np.array([-PATIENT_REACH_M, 0.0]))
@@ -403,7 +408,7 @@ class CoNavWorld:
             "patient_velocity": (self.patient_velocity[rows] + noise).astype(np.float32),
         }
         if obs_config.patient_offset:  # drawn after the velocity noise: runs without it keep their draws
-            offset = self.patient_position[rows] - self.handle_position()[rows]
+            offset = self.hands_offset()[rows]
             offset += self.rng.normal(0.0, obs_config.patient_offset_noise_m, (m, 2))
             obs["patient_offset"] = offset.astype(np.float32)
         if obs_config.lidar:
