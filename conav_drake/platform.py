@@ -31,6 +31,13 @@ BASE_MASS_KG = 135.0
 BASE_MAX_SPEED_MPS = 1.1  # datasheet; the policy is capped lower, at 1 m/s (Joosse et al.)
 # Radius of the circle circumscribing the footprint: the tightest disc a collision check can use.
 BASE_CIRCUMSCRIBED_RADIUS_M = math.hypot(BASE_LENGTH_M / 2, BASE_WIDTH_M / 2)
+# How the Drake diagram's base follows a velocity command, per axis: a first-order lag with the
+# robot's mass (base and arm, 152.0 kg in our URDFs) over its velocity actuators' translation
+# damping (robot.ActuationConfig, 3000 N s/m; robot.base_velocity_time_constant), the
+# acceleration capped where the x / y actuators saturate at their effort limit (1000 N in
+# ridgeback.urdf). The fast world's RobotConfig can model the same base; a test measures both on the plant.
+BASE_VELOCITY_TIME_CONSTANT_S = 0.0507
+BASE_MAX_ACCELERATION_MPS2 = 6.58
 
 # --- Lidars (Hokuyo UST-10LX), mounted in the chassis at the front and rear bumpers -------------
 LIDAR_HEIGHT_M = 0.26  # scan plane above the floor: calf height for leg detection

@@ -160,6 +160,41 @@ def test_base_velocity_control_moves_base_and_arm_stays_locked(speed):
     assert v[0] == pytest.approx(speed, rel=0.01)
 
 
+def test_the_fast_worlds_plant_base_is_the_plants():
+    # platform's BASE_VELOCITY_TIME_CONSTANT_S and BASE_MAX_ACCELERATION_MPS2 (the fast world's
+    # base "plant") are the plant's mass / damping and its effort-limited acceleration; stopping
+    # from 1 m/s, the plant's base runs on as world.base_response predicts.
+    from conav_drake.robot import base_velocity_time_constant
+    from conav_drake.world.world import base_response
+
+    builder = DiagramBuilder()
+    plant, _, robot, patient = add_co_navigation_plant(
+        builder, MultibodyPlantConfig(time_step=0.01, discrete_contact_approximation="sap")
+    )
+    tau = base_velocity_time_constant(plant, robot, ActuationConfig())
+    assert tau == pytest.approx(platform.BASE_VELOCITY_TIME_CONSTANT_S, abs=1e-4)
+    command = builder.AddSystem(ConstantVectorSource([0, 0, 0, 1.0, 0, 0]))
+    builder.Connect(command.get_output_port(), plant.get_desired_state_input_port(robot.base_instance))
+    walker = builder.AddSystem(ConstantVectorSource([0] * 5 + [1.0, 0, 0, 0, 0]))
+    builder.Connect(walker.get_output_port(), plant.get_desired_state_input_port(patient.instance))
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    set_default_start_state(plant, plant_context, robot, patient)
+    simulator.AdvanceTo(0.05)  # starting, the actuators saturate: a ramp at the limit
+    ramp = plant.GetVelocities(plant_context, robot.base_instance)[0] / 0.05
+    assert ramp == pytest.approx(platform.BASE_MAX_ACCELERATION_MPS2, rel=0.01)
+    simulator.AdvanceTo(1.0)
+    before = plant.GetPositions(plant_context, robot.base_instance)[0]
+    for source in (command, walker):  # both stop
+        source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).set_value(np.zeros(source.get_output_port().size()))
+    simulator.AdvanceTo(1.25)
+    moved = plant.GetPositions(plant_context, robot.base_instance)[0] - before
+    predicted = base_response(np.array([[1.0, 0.0]]), np.zeros((1, 2)), 0.25, platform.BASE_VELOCITY_TIME_CONSTANT_S,
+                              platform.BASE_MAX_ACCELERATION_MPS2)[0][0, 0]
+    assert moved == pytest.approx(predicted, abs=0.005)  # 0.080 m against 0.084; an instant base: 0
+
+
 def test_actuation_config_rejects_bad_gains():
     from conav_drake.config import ConfigError
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from conav_drake.commands import POLICY_HELP, optional_yes
+from conav_drake.commands import BASE_HELP, POLICY_HELP, optional_yes
 from conav_drake.world.config import SCENARIO_HELP
 
 ENGINES = ("fast", "drake")
@@ -35,6 +35,7 @@ def add_parser(subparsers) -> None:
                       help="drake: episode k alone in a world seeded seed + k, the starts the Drake engine "
                            "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused; "
                            "without --crowd-reacts the crowd reacts, as the Drake engine's default)")
+    fast.add_argument("--base", choices=("instant", "plant"), help=BASE_HELP)
     fast.add_argument("--safety-layer", action="store_true",
                       help="the OSQP filter and the safety stop between the policy and the world "
                            "(the scenario's filter defaults and the ablation's stop at 0.20 m)")
@@ -76,9 +77,9 @@ def run(args: argparse.Namespace) -> int:
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config
 
-        if args.starts != "batch" or args.safety_layer:
-            raise ConfigError("--starts and --safety-layer apply to --engine fast only "
-                              "(the Drake engine's layer is on unless --no-filter / --no-stop)")
+        if args.starts != "batch" or args.safety_layer or args.base is not None:
+            raise ConfigError("--starts, --safety-layer and --base apply to --engine fast only "
+                              "(the Drake engine's layer is on unless --no-filter / --no-stop; its base is the plant)")
 
         config = load_diagram_config(
             args.config, policy=args.policy, scenario=args.scenario, humans=args.humans, seed=args.seed,
@@ -106,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
             from conav_drake.diagram import CoNavDiagramConfig
 
             crowd_reacts = CoNavDiagramConfig.crowd_reacts  # the Drake engine's crowd, not the scenario's
-        scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts)
+        scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts,
+                                   base=args.base)
         scenario = scenario_for_policy(scenario, args.policy)
 
         if args.starts == "drake":

@@ -7,7 +7,7 @@ import dataclasses
 import platform as host
 from pathlib import Path
 
-from conav_drake.commands import optional_yes
+from conav_drake.commands import BASE_HELP, optional_yes
 from conav_drake.config import ConfigError
 from conav_drake.world.config import SCENARIO_HELP
 
@@ -29,6 +29,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"),
                         help="override whether humans avoid the robot and patient (crowd.react_to_robot)")
+    parser.add_argument("--base", choices=("instant", "plant"), help=BASE_HELP)
     parser.add_argument("--patient-velocity-noise", type=float, metavar="MPS",
                         help="override the observed gait velocity's noise std (observation.patient_velocity_noise_mps)")
     parser.add_argument("--goal-input", choices=("goal", "waypoint"),
@@ -91,7 +92,8 @@ def training_scenario(args):
     from conav_drake.world.config import scenario_config
 
     crowd_reacts = optional_yes(args.crowd_reacts)
-    scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient_model, crowd_reacts=crowd_reacts)
+    scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient_model, crowd_reacts=crowd_reacts,
+                               base=args.base)
     if args.humans_min is not None:
         if args.humans is None:
             raise ConfigError("--humans-min needs --humans (the largest count)")

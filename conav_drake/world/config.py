@@ -14,7 +14,13 @@ from pathlib import Path
 from typing import Literal
 
 from conav_drake.config import ConfigError, check_positive, check_range, from_dict, load_yaml
-from conav_drake.platform import BASE_CIRCUMSCRIBED_RADIUS_M, CONTACT_DISTANCE_M, LIDAR_RANGE_MAX_M
+from conav_drake.platform import (
+    BASE_CIRCUMSCRIBED_RADIUS_M,
+    BASE_MAX_ACCELERATION_MPS2,
+    BASE_VELOCITY_TIME_CONSTANT_S,
+    CONTACT_DISTANCE_M,
+    LIDAR_RANGE_MAX_M,
+)
 from conav_drake.world.orca import OrcaConfig
 from conav_drake.world.social_force import SocialForceConfig
 
@@ -40,9 +46,20 @@ class RobotConfig:
     # world only: the Drake diagram's base always has max_speed_mps.
     slow_episode_probability: float = 0.0
     slow_speed_mps: tuple[float, float] = (0.4, 0.8)
+    # How the base follows a command (world.base_response). 0 and None (the paper's and DS-RNN's
+    # holonomic robot): at the command over the whole step. Otherwise each axis reaches it with
+    # this first-order time constant, accelerating at most max_acceleration_mps2, as the Drake
+    # diagram's plant does (scenario_config's base "plant": 0.0507 s and 6.58 m/s^2). That base runs on
+    # 0.08 m after a stop command at 1 m/s, which a paused patient's contact may not have left
+    # (docs/policy.md, session 12). The observed velocity is the one at the end of the step.
+    velocity_time_constant_s: float = 0.0
+    max_acceleration_mps2: float | None = None
 
     def __post_init__(self) -> None:
         check_range("radius_m", self.radius_m, 0.05, 2.0)
+        check_range("velocity_time_constant_s", self.velocity_time_constant_s, 0.0, 1.0)
+        if self.max_acceleration_mps2 is not None:
+            check_range("max_acceleration_mps2", self.max_acceleration_mps2, 0.1, 100.0)
         check_range("max_speed_mps", self.max_speed_mps, 0.05, 3.0)
         check_range("goal_tolerance_m", self.goal_tolerance_m, 0.01, 3.0)
         check_range("slow_episode_probability", self.slow_episode_probability, 0.0, 1.0)
@@ -370,10 +387,13 @@ def scenario_config(
     humans: int | None = None,
     patient_model: str | None = None,
     crowd_reacts: bool | None = None,
+    base: str | None = None,
 ) -> ScenarioConfig:
     """A built-in scenario by name, or a YAML file. Overrides, each when not None: `humans` the
     human count, `patient_model` the patient model ("coupled" or "paper"), `crowd_reacts` whether
-    humans avoid the robot and patient (crowd.react_to_robot; DS-RNN: False)."""
+    humans avoid the robot and patient (crowd.react_to_robot; DS-RNN: False), `base` how the base
+    follows its command (one of BASE_MODELS: the robot's velocity_time_constant_s and
+    max_acceleration_mps2)."""
     if name_or_path in SCENARIO_NAMES:
         # Table 2's scenes: 2-7 humans with static obstacles (SOADRL's protocol).
         defaults = {"hospital_corridor": {"kind": "hospital_corridor", "humans": 7, "humans_min": 2,
@@ -392,4 +412,19 @@ def scenario_config(
         config = dataclasses.replace(config, patient=dataclasses.replace(config.patient, model=patient_model))
     if crowd_reacts is not None:
         config = dataclasses.replace(config, crowd=dataclasses.replace(config.crowd, react_to_robot=crowd_reacts))
+    if base is not None:
+        if base not in BASE_MODELS:
+            raise ConfigError(f"base: must be one of {list(BASE_MODELS)}, got {base!r}")
+        time_constant_s, max_acceleration_mps2 = BASE_MODELS[base]
+        robot = dataclasses.replace(config.robot, velocity_time_constant_s=time_constant_s,
+                                    max_acceleration_mps2=max_acceleration_mps2)
+        config = dataclasses.replace(config, robot=robot)
     return config
+
+
+# How the base follows its command (RobotConfig.velocity_time_constant_s, max_acceleration_mps2):
+# "instant", the paper's holonomic robot; "plant", the Drake diagram's (platform's constants).
+BASE_MODELS = {
+    "instant": (0.0, None),
+    "plant": (BASE_VELOCITY_TIME_CONSTANT_S, BASE_MAX_ACCELERATION_MPS2),
+}

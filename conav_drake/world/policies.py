@@ -29,6 +29,7 @@ import numpy as np
 from conav_drake.config import ConfigError
 from conav_drake.world.navigation import ROBOT_PLAN_MARGIN_M, robot_navigation_field
 from conav_drake.world.orca import OrcaConfig, orca_velocities
+from conav_drake.world.world import command_for_displacement
 
 
 class Policy(Protocol):
@@ -113,7 +114,9 @@ class PatientFollowPolicy:
     """Privileged: heads for the goal but moves the handle onto the patient's hands first.
 
     The command is the goal velocity, limited in acceleration, plus the correction that would put
-    the handle on the hands within one step; it measures how much contact any robot can keep.
+    the handle on the hands within one step; it measures how much contact any robot can keep. A
+    base that lags or is acceleration-limited (RobotConfig.velocity_time_constant_s,
+    max_acceleration_mps2) gets the command whose displacement over the step is that one's.
     """
 
     def __init__(self, world, acceleration_mps2: float = 1.0, use_map: bool = False, map_margin_m: float = 0.02):
@@ -135,8 +138,11 @@ class PatientFollowPolicy:
         change = goal - w.robot_velocity
         size = np.linalg.norm(change, axis=-1, keepdims=True)
         goal = w.robot_velocity + change * np.minimum(1.0, self.max_step / np.where(size > 0, size, 1.0))
-        correction = w.hands_offset() / dt
-        return goal + correction
+        robot = w.config.robot
+        if robot.velocity_time_constant_s == 0.0 and robot.max_acceleration_mps2 is None:
+            return goal + w.hands_offset() / dt  # the instantaneous base
+        return command_for_displacement(w.robot_velocity, goal * dt + w.hands_offset(), dt, robot.velocity_time_constant_s,
+                                        robot.max_acceleration_mps2, 2.0 * robot.max_speed_mps)
 
     def reset(self, done):
         pass

@@ -20,6 +20,8 @@ seed and batch size give bit-identical episodes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from conav_drake.config import ConfigError
@@ -69,6 +71,55 @@ def limit_speed(velocities: np.ndarray, max_speed_mps) -> np.ndarray:
     """(B, 2) velocities scaled down to |v| <= max_speed_mps (a float or (B, 1)), as the robot takes a command."""
     speed = _norm(velocities)[:, None]
     return np.where(speed > max_speed_mps, velocities * (max_speed_mps / np.where(speed > 0, speed, 1.0)), velocities)
+
+
+def base_response(velocity: np.ndarray, command: np.ndarray, dt: float, time_constant_s: float,
+                  max_acceleration_mps2: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(displacement, end velocity), each (B, 2), of a base at `velocity` given `command` for dt.
+
+    Each axis tracks the command as a first-order system, dv/dt = (u - v) / tau, its acceleration
+    clipped to max_acceleration_mps2 (None: unlimited): the Drake plant's velocity-controlled x and
+    y joints, whose actuators saturate at their effort limit. While |u - v| > a_max tau the axis
+    accelerates at a_max, then closes the rest exponentially. tau = 0 and no limit is the
+    instantaneous base (u dt, ending at u); no limit alone, u dt + (v0 - u) lag with lag = tau (1 -
+    exp(-dt / tau)), the safety filter's `base_lag_s` model."""
+    if max_acceleration_mps2 is None:
+        if time_constant_s <= 0.0:
+            return dt * command, command
+        decay = np.exp(-dt / time_constant_s)
+        lag = base_lag_s(dt, time_constant_s)
+        return dt * command + lag * (velocity - command), command + decay * (velocity - command)
+    error = command - velocity
+    direction = np.sign(error)
+    saturated = np.clip((np.abs(error) - max_acceleration_mps2 * time_constant_s) / max_acceleration_mps2, 0.0, dt)
+    ramped = velocity + direction * max_acceleration_mps2 * saturated
+    displacement = velocity * saturated + direction * max_acceleration_mps2 * saturated**2 / 2
+    rest = dt - saturated
+    if time_constant_s <= 0.0:
+        return displacement + command * rest, np.where(rest > 0.0, command, ramped)
+    remaining = command - ramped
+    decay = np.exp(-rest / time_constant_s)
+    displacement = displacement + command * rest - remaining * time_constant_s * (1.0 - decay)
+    return displacement, command - remaining * decay
+
+
+def command_for_displacement(velocity: np.ndarray, displacement: np.ndarray, dt: float, time_constant_s: float,
+                             max_acceleration_mps2: float | None, bound_mps: float) -> np.ndarray:
+    """(B, 2) the command per axis, within +-bound_mps, whose base_response moves the base by
+    `displacement` over dt from `velocity`: bisection, each axis's displacement growing with its
+    command. Where no command in the bound reaches it, the bound nearest to it."""
+    low = np.full_like(displacement, -bound_mps)
+    high = np.full_like(displacement, bound_mps)
+    for _ in range(60):  # 2 bound / 2^60: below float resolution
+        middle = 0.5 * (low + high)
+        short = base_response(velocity, middle, dt, time_constant_s, max_acceleration_mps2)[0] < displacement
+        low, high = np.where(short, middle, low), np.where(short, high, middle)
+    return 0.5 * (low + high)
+
+
+def base_lag_s(dt: float, time_constant_s: float) -> float:
+    """How much of a step (s) a first-order base spends at its old velocity: tau (1 - exp(-dt / tau))."""
+    return time_constant_s * -math.expm1(-dt / time_constant_s) if time_constant_s > 0.0 else 0.0
 
 
 def reward_distances(
@@ -305,18 +356,20 @@ class CoNavWorld:
         hands_velocity = patient_velocity(
             config.patient, self.patient_state, self.rng, robot_velocity, self.patient_position, self.handle_position(), dt
         )
-        acceleration = (robot_velocity - self.robot_velocity) / dt
+        displacement, end_velocity = base_response(self.robot_velocity, robot_velocity, dt,
+                                                   config.robot.velocity_time_constant_s, config.robot.max_acceleration_mps2)
+        acceleration = (end_velocity - self.robot_velocity) / dt
         jerk = _norm(acceleration - self.previous_acceleration) / dt
         self.jerk_sum += np.where(self.steps >= 1, jerk, 0.0)
         self.previous_acceleration = acceleration
-        self.robot_velocity = robot_velocity
-        self.robot_position = self.robot_position + dt * robot_velocity
+        self.robot_velocity = end_velocity
+        self.robot_position = self.robot_position + displacement
         self.patient_velocity = hands_velocity
         self.patient_position = self.patient_position + dt * hands_velocity
         self.human_velocity = human_velocity
         self.human_position = self.human_position + dt * human_velocity
         self.steps += 1
-        self.path_length += _norm(robot_velocity) * dt
+        self.path_length += _norm(displacement)
 
         d = self.distances()
         tolerance = config.robot.goal_tolerance_m

@@ -95,14 +95,19 @@ def test_training_improves_return_on_a_tiny_scenario(tmp_path):
     # No humans: the robot only has to learn to walk to the goal with the patient. The policy's
     # own mean action is scored on fixed episodes before and after (the training episodes'
     # returns carry the exploration noise: with ~1 episode per update their trend over 60 updates
-    # went either way from seed to seed). Over 200 updates this score rose by 2.9-10.3 on each of
-    # seeds 0-11; over 120 updates by as little as 0.06, and at learning rate 1e-2 it fell on 3.
-    trainer = make_trainer(tmp_path, total_steps=200 * 32, variant="dsrnn", humans=0, learning_rate=3e-3)
-    before = _deterministic_return(trainer.network)
-    rows = trainer.train(progress=False)
-    after = _deterministic_return(trainer.network)
-    assert len(rows) == 200 and np.isfinite([r["episode_return"] for r in rows]).any()
-    assert after > before + 1.0, (before, after)
+    # went either way from seed to seed). 200 updates of 32 steps are chaotic: the same seed's
+    # gain depends on the machine's float rounding. At learning rate 3e-3 it was 2.9-10.3 on
+    # seeds 0-11 on one VM and -1.9-9.7 on seeds 0-5 on another (session 12); at 1e-3, on the
+    # second, 5.9 / 7.0 / 6.9 / -1.8 / 8.3 / 4.5. So the median gain of three seeds is asserted.
+    gains = []
+    for seed in range(3):
+        trainer = make_trainer(tmp_path / str(seed), total_steps=200 * 32, variant="dsrnn", humans=0, seed=seed,
+                               learning_rate=1e-3)
+        before = _deterministic_return(trainer.network)
+        rows = trainer.train(progress=False)
+        assert len(rows) == 200 and np.isfinite([r["episode_return"] for r in rows]).any()
+        gains.append(_deterministic_return(trainer.network) - before)
+    assert np.median(gains) > 1.0, gains
 
 
 def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resumes_in_one_line(tmp_path, capsys):
@@ -119,7 +124,9 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
                              (["--seed", "1"], "started with ppo.seed = 0, not 1"),
                              (["--learning-rate", "0.01"], "started with ppo.learning_rate = 0.0003, not 0.01"),
                              (["--patient-path", "attention_and_node"],
-                              "started with network.patient_path = 'attention', not 'attention_and_node'")):
+                              "started with network.patient_path = 'attention', not 'attention_and_node'"),
+                             (["--base", "plant"],
+                              "started with scenario.robot.velocity_time_constant_s = 0.0, not 0.0507")):
         argv = [*run, "--steps", "64", "--resume", *changed]
         assert main(argv) == 2, changed
         assert message in capsys.readouterr().err

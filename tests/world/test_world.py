@@ -8,11 +8,16 @@ import numpy as np
 import pytest
 
 from conav_drake.config import ConfigError, from_dict, load_yaml
-from conav_drake.platform import FRONT_LIDAR_XY_YAW, HANDLE_IN_BASE
+from conav_drake.platform import (
+    BASE_MAX_ACCELERATION_MPS2,
+    BASE_VELOCITY_TIME_CONSTANT_S,
+    FRONT_LIDAR_XY_YAW,
+    HANDLE_IN_BASE,
+)
 from conav_drake.world.config import SCENARIO_DIR, ScenarioConfig, scenario_config
 from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
 from conav_drake.world.policies import make_policy
-from conav_drake.world.world import CoNavWorld
+from conav_drake.world.world import CoNavWorld, base_lag_s, base_response, command_for_displacement
 
 
 def _run(config, batch, seed, steps, policy="straight"):
@@ -181,6 +186,89 @@ def test_actions_are_capped_and_checked():
 
 
 
+def test_the_base_follows_its_command_first_order_and_acceleration_limited():
+    tau, a_max, dt = BASE_VELOCITY_TIME_CONSTANT_S, BASE_MAX_ACCELERATION_MPS2, 0.25
+
+    def euler(v, u, limit, h=1e-5):  # v' = clip((u - v) / tau, +-limit) per axis
+        x = np.zeros_like(v)
+        for _ in range(round(dt / h)):
+            x, v = x + h * v, v + h * np.clip((u - v) / tau, -limit, limit)
+        return x, v
+
+    v0, u = np.array([[1.0, -0.4], [0.0, 0.1], [0.5, 0.5]]), np.array([[0.0, 0.3], [0.9, 0.12], [-0.5, 0.5]])
+    for limit in (None, a_max):
+        displacement, velocity = base_response(v0, u, dt, tau, limit)
+        x, v = euler(v0, u, np.inf if limit is None else limit)
+        np.testing.assert_allclose(displacement, x, atol=2e-5)
+        np.testing.assert_allclose(velocity, v, atol=2e-5)
+    # Only the limit (tau = 0): a ramp at a_max, then the command.
+    displacement, velocity = base_response(np.array([[1.0, 0.0]]), np.zeros((1, 2)), dt, 0.0, 4.0)
+    np.testing.assert_allclose(displacement, [[1.0 / (2 * 4.0), 0.0]])
+    np.testing.assert_allclose(velocity, [[0.0, 0.0]])
+    # From 1 m/s a stop command runs the plant's base on 0.08 m (first order alone: 0.05 m).
+    assert 0.080 < base_response(np.array([[1.0, 0.0]]), np.zeros((1, 2)), dt, tau, a_max)[0][0, 0] < 0.086
+    assert 0.049 < base_lag_s(dt, tau) < 0.051 and base_lag_s(dt, 0.0) == 0.0
+    # Instantaneous: the command over the whole step, the same bits as before the option.
+    command = np.array([[0.3, 0.7]])
+    displacement, velocity = base_response(np.array([[1.0, 0.0]]), command, dt, 0.0)
+    assert np.array_equal(displacement, dt * command) and velocity is command
+    # The inverse: the command whose response moves the base a given displacement.
+    target = np.array([[0.1, -0.05], [0.2, 0.0]])
+    found = command_for_displacement(np.array([[1.0, 0.0], [0.3, 0.3]]), target, dt, tau, a_max, 2.0)
+    np.testing.assert_allclose(base_response(np.array([[1.0, 0.0], [0.3, 0.3]]), found, dt, tau, a_max)[0], target, atol=1e-12)
+    unreachable = command_for_displacement(np.array([[1.0, 0.0]]), np.array([[-0.5, 0.0]]), dt, tau, a_max, 2.0)
+    np.testing.assert_allclose(unreachable, [[-2.0, 0.0]], atol=1e-12)
+
+    # In the world: both episodes at 1 m/s, then told to stop.
+    def stop_from_full_speed(base):
+        config = dataclasses.replace(scenario_config("circle_crossing", humans=0, base=base),
+                                     reward=from_dict(ScenarioConfig, {"reward": {"contact_distance_m": 10.0}}).reward)
+        world = CoNavWorld(config, 2, seed=0)
+        world.reset()
+        for _ in range(12):  # reaches 1 m/s within a few time constants
+            world.step(np.tile([[1.0, 0.0]], (2, 1)))
+        before, velocity = world.robot_position.copy(), world.robot_velocity.copy()
+        world.step(np.zeros((2, 2)))
+        return world.robot_position - before, world.robot_velocity, velocity
+
+    moved, end_velocity, velocity = stop_from_full_speed("plant")
+    expected = base_response(velocity, np.zeros((2, 2)), dt, tau, a_max)
+    np.testing.assert_allclose(moved, expected[0], rtol=1e-9)
+    np.testing.assert_allclose(end_velocity, expected[1], atol=1e-12)
+    assert np.all(moved[:, 0] > 0.07)
+    assert np.array_equal(stop_from_full_speed("instant")[0], np.zeros((2, 2)))
+    with pytest.raises(ConfigError, match="robot.velocity_time_constant_s"):
+        from_dict(ScenarioConfig, {"robot": {"velocity_time_constant_s": -0.1}})
+    with pytest.raises(ConfigError, match="robot.max_acceleration_mps2"):
+        from_dict(ScenarioConfig, {"robot": {"max_acceleration_mps2": 0.0}})
+    with pytest.raises(ConfigError, match=r"base: must be one of \['instant', 'plant'\]"):
+        scenario_config("circle_crossing", base="tank")
+    plant = scenario_config("circle_crossing", base="plant").robot
+    assert (plant.velocity_time_constant_s, plant.max_acceleration_mps2) == (tau, a_max)
+
+
+def test_patient_follow_moves_the_plants_base_as_it_moves_the_instant_one():
+    # Its command compensates the lag and the acceleration limit: over the step the handle moves
+    # as the instantaneous base moves it, so the hands-handle offset after the step is the same.
+    def displacements(base):
+        config = dataclasses.replace(scenario_config("circle_crossing", humans=0, base=base),
+                                     patient=from_dict(ScenarioConfig, {"patient": {"stop_rate_per_s": 0.0}}).patient)
+        world = CoNavWorld(config, 16, seed=5)
+        observation = world.reset()
+        policy = make_policy("patient_follow", world)
+        world.robot_velocity[:] = 0.3 * np.stack([np.cos(world.robot_heading), np.sin(world.robot_heading)], -1)
+        world.patient_position += 0.05  # a patient 7 cm off the handle
+        start = world.robot_position.copy()
+        command = policy(observation)
+        world.step(command)
+        return world.robot_position - start, command
+
+    (instant, instant_command), (lagging, lagging_command) = displacements("instant"), displacements("plant")
+    assert np.all(np.linalg.norm(lagging_command, axis=1) <= 1.0)  # under the cap, so nothing was clipped
+    np.testing.assert_allclose(lagging, instant, atol=1e-12)
+    assert not np.allclose(lagging_command, instant_command)
+
+
 def test_slow_episodes_cap_the_speed_per_episode():
     # A share of episodes runs under a per-episode cap drawn from slow_speed_mps; the rest (and every
     # episode at probability 0, with the default random streams) at max_speed_mps.
@@ -277,6 +365,30 @@ def test_evaluate_command_json_and_reproducibility(tmp_path, capsys):
 def test_evaluate_rejects_unknown_policy(tmp_path):
     with pytest.raises(ConfigError, match="policy"):
         _evaluate(tmp_path, "c", "--policy", "teleport", "--scenario", "circle_crossing", "--episodes", "2")
+
+
+def test_evaluate_with_the_plants_base(tmp_path, capsys):
+    argv = ["--policy", "straight", "--scenario", "circle_crossing", "--humans", "5", "--episodes", "16", "--seed", "7"]
+    default = json.loads(_evaluate(tmp_path, "default", *argv))
+    plant = json.loads(_evaluate(tmp_path, "plant", *argv, "--base", "plant"))
+    assert plant["metrics"]["path_length_m"] != default["metrics"]["path_length_m"]
+    assert json.loads(_evaluate(tmp_path, "instant", *argv, "--base", "instant")) == default
+    with pytest.raises(SystemExit):
+        _evaluate(tmp_path, "bad", *argv, "--base", "tank")
+    assert "argument --base: invalid choice: 'tank'" in capsys.readouterr().err
+    from conav_drake.commands import evaluate
+
+    parser = argparse.ArgumentParser()
+    evaluate.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--base", "plant"])
+    with pytest.raises(ConfigError, match="--base apply to --engine fast only"):
+        args.func(args)
+    # The fast world's safety filter predicts the handle with the scenario's base lag.
+    from conav_drake.control.safety_filter import SafetyFilterConfig
+
+    scenario = scenario_config("circle_crossing", base="plant")
+    assert SafetyFilterConfig.for_scenario(scenario).base_lag_s == BASE_VELOCITY_TIME_CONSTANT_S
+    assert SafetyFilterConfig.for_scenario(scenario_config("circle_crossing")).base_lag_s == 0.0
 
 
 @pytest.mark.parametrize("model", ["orca", "social_force"])
