@@ -68,6 +68,11 @@ def add_parser(subparsers) -> None:
                         "count 1 + W times in the imitation loss (default 0: a plain mean)")
     parser.add_argument("--contact-weight-distance", type=float, metavar="M",
                         help="with --imitate: the distance for --contact-weight (default 0.12 m)")
+    parser.add_argument("--obstacle-weight", type=float, metavar="W",
+                        help="with --imitate, in scenes with furniture: steps with the robot closer than "
+                             "--obstacle-weight-distance to it count 1 + W times more in the loss (default 0)")
+    parser.add_argument("--obstacle-weight-distance", type=float, metavar="M",
+                        help="with --imitate: the distance for --obstacle-weight (default 0.6 m)")
     parser.add_argument("--filter", action="store_true",
                         help="train with the OSQP safety filter in the loop (the world executes the filtered command)")
     parser.add_argument("--stop", action="store_true",
@@ -158,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
     # ImitationConfig's field for each imitation option, so an error names the option typed.
     flags = {"--beta-decay-fraction": "beta_decay_fraction", "--beta-start": "beta_start",
-             "--contact-weight": "contact_weight", "--contact-weight-distance": "contact_weight_distance_m"}
+             "--contact-weight": "contact_weight", "--contact-weight-distance": "contact_weight_distance_m",
+             "--obstacle-weight": "obstacle_weight", "--obstacle-weight-distance": "obstacle_weight_distance_m"}
     given = {flag: getattr(args, flag[2:].replace("-", "_")) for flag in flags}
     given = {flag: value for flag, value in given.items() if value is not None}
     if given and not args.imitate:

@@ -14,8 +14,12 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
 - optionally (`contact_weight` > 0) a weighted mean: a step whose hands-handle distance exceeds
   `contact_weight_distance_m` counts 1 + contact_weight times. Those steps follow a patient's
   pause (docs/policy.md, session 11): about 0.5 % of the data, where the teacher brakes and a
-  plainly averaged student only half-brakes and loses the patient a step later. The logged
-  `imitation_loss` is then that weighted mean, not comparable with runs without the weight.
+  plainly averaged student only half-brakes and loses the patient a step later;
+- likewise (`obstacle_weight` > 0, scenes with furniture) a step with the robot closer than
+  `obstacle_weight_distance_m` to a static obstacle (the reward's d_o) counts 1 + obstacle_weight
+  times more: V2 students given the contact weight began to hit the furniture (docs/policy.md,
+  session 11). The two weights add. The logged `imitation_loss` is then the weighted mean, not
+  comparable with runs without the weights.
 
 Everything else (whole-sequence minibatches, logging, checkpoints, bit-exact `--resume`) is
 PPOTrainer's. The checkpoint it writes is an ordinary policy checkpoint: `conav train --init`.
@@ -40,6 +44,8 @@ class ImitationConfig:
     beta_decay_fraction: float = 0.5
     contact_weight: float = 0.0  # extra weight of steps with the patient far from the handle
     contact_weight_distance_m: float = 0.12
+    obstacle_weight: float = 0.0  # extra weight of steps with the robot near furniture
+    obstacle_weight_distance_m: float = 0.6
 
     def __post_init__(self) -> None:
         from conav_drake.world.policies import SCRIPTED_POLICIES
@@ -51,6 +57,8 @@ class ImitationConfig:
         check_range("beta_decay_fraction", self.beta_decay_fraction, 1e-9, 1.0)
         check_range("contact_weight", self.contact_weight, 0.0, 1e4)
         check_range("contact_weight_distance_m", self.contact_weight_distance_m, 0.0, 1.0)
+        check_range("obstacle_weight", self.obstacle_weight, 0.0, 1e4)
+        check_range("obstacle_weight_distance_m", self.obstacle_weight_distance_m, 0.0, 5.0)
 
 
 class ImitationTrainer(PPOTrainer):
@@ -67,6 +75,14 @@ class ImitationTrainer(PPOTrainer):
             # A larger distance ends the episode (contact lost), so no step would ever be weighted.
             raise ValueError(f"contact_weight_distance_m: must be below the scenario's contact distance "
                              f"{limit} m, got {self.imitation.contact_weight_distance_m}")
+        if self.imitation.obstacle_weight > 0:
+            world = env.world
+            if not world.layout.has_obstacles:
+                raise ValueError("obstacle_weight: the scenario has no static obstacles to weight the steps near")
+            if self.imitation.obstacle_weight_distance_m <= world.config.reward.static_distance_m:
+                # A smaller distance is a static collision, which ends the episode.
+                raise ValueError(f"obstacle_weight_distance_m: must exceed the scenario's static-collision distance "
+                                 f"{world.config.reward.static_distance_m} m, got {self.imitation.obstacle_weight_distance_m}")
         self._labels: list[torch.Tensor] = []
         self._weights: list[torch.Tensor] = []
 
@@ -86,10 +102,15 @@ class ImitationTrainer(PPOTrainer):
         return torch.where(use_teacher[:, None], label, out.mean)
 
     def sample_weight(self, dtype) -> torch.Tensor:
-        """(B,) each step's weight in the imitation loss, from the world's true hands-handle distance."""
-        distance = torch.as_tensor(np.linalg.norm(self.teacher.world.hands_offset(), axis=-1), dtype=dtype)
-        m = self.imitation
-        return 1.0 + m.contact_weight * (distance > m.contact_weight_distance_m).to(dtype)
+        """(B,) each step's weight in the imitation loss, from the world's true hands-handle and
+        robot-obstacle distances."""
+        world, m = self.teacher.world, self.imitation
+        distance = torch.as_tensor(np.linalg.norm(world.hands_offset(), axis=-1), dtype=dtype)
+        weight = 1.0 + m.contact_weight * (distance > m.contact_weight_distance_m).to(dtype)
+        if m.obstacle_weight > 0:
+            near = torch.as_tensor(world.distances()["d_o"] < m.obstacle_weight_distance_m)
+            weight = weight + m.obstacle_weight * near.to(dtype)
+        return weight
 
     def collect_rollout(self) -> dict:
         self._labels, self._weights = [], []

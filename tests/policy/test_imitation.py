@@ -111,3 +111,33 @@ def test_each_steps_weight_is_its_own_observations_distance(tmp_path):
 def test_a_distance_the_episode_cannot_reach_is_refused(tmp_path):
     with pytest.raises(ValueError, match="contact_weight_distance_m: must be below the scenario's contact distance"):
         make_imitation(tmp_path, total_steps=32, contact_weight=1.0, contact_weight_distance_m=0.25)
+
+
+def test_obstacle_weight_marks_the_steps_near_furniture(tmp_path):
+    def trainer_in_the_ward(**imitation):
+        torch.manual_seed(0)
+        scenario = scenario_config("ward_crossing", humans=2, crowd_reacts=True)
+        config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=0)
+        env = CoNavVectorEnv(scenario, config.num_envs, seed=0)
+        return ImitationTrainer(env, make_network_for(env, "v1", TINY), config, 32, tmp_path,
+                                imitation=ImitationConfig(**imitation))
+
+    # 1.5 m (rather than the default 0.6) so that a short rollout has steps on both sides.
+    trainer = trainer_in_the_ward(obstacle_weight=5.0, obstacle_weight_distance_m=1.5, contact_weight=2.0)
+    world = trainer.teacher.world
+    weights = []
+    for _ in range(8):
+        d_o = world.distances()["d_o"]
+        far = np.linalg.norm(world.hands_offset(), axis=-1) > 0.12
+        weight = trainer.sample_weight(torch.float64)
+        assert torch.equal(weight, torch.as_tensor(1.0 + 2.0 * far + 5.0 * (d_o < 1.5)))
+        weights.append(weight)
+        world.step(trainer.teacher(world.observe(np.arange(4), reset=False)))
+    weights = torch.stack(weights)
+    assert (weights >= 6.0).any() and (weights < 6.0).any()
+    with pytest.raises(ValueError, match="obstacle_weight_distance_m: must exceed the scenario's static-collision distance"):
+        trainer_in_the_ward(obstacle_weight=1.0, obstacle_weight_distance_m=0.3)
+    with pytest.raises(ValueError, match="obstacle_weight: the scenario has no static obstacles"):
+        make_imitation(tmp_path, total_steps=32, obstacle_weight=1.0)
+    with pytest.raises(Exception, match="obstacle_weight"):
+        ImitationConfig(obstacle_weight=-1.0)

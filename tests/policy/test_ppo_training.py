@@ -126,7 +126,7 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
                              (["--patient-path", "attention_and_node"],
                               "started with network.patient_path = 'attention', not 'attention_and_node'"),
                              (["--base", "plant"],
-                              "started with scenario.robot.velocity_time_constant_s = 0.0, not 0.0507")):
+                              "started with scenario.robot.max_acceleration_mps2 = None, not 6.58")):
         argv = [*run, "--steps", "64", "--resume", *changed]
         assert main(argv) == 2, changed
         assert message in capsys.readouterr().err
@@ -150,6 +150,8 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert main([*weighted, "--contact-weight", "5", "--contact-weight-distance", "0.3"]) == 2
     assert "--contact-weight-distance: contact_weight_distance_m: must be below the scenario's contact distance" \
         in capsys.readouterr().err
+    assert main([*weighted, "--obstacle-weight", "5"]) == 2
+    assert "--obstacle-weight: obstacle_weight: the scenario has no static obstacles" in capsys.readouterr().err
     assert main([*weighted, "--contact-weight", "5", "--beta-start", "0.5"]) == 0
     recorded = read_metadata(tmp_path / "weighted" / "policy.safetensors")["training"]["imitation"]
     assert (recorded["contact_weight"], recorded["beta_start"]) == (5.0, 0.5)
