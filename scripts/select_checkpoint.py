@@ -1,7 +1,7 @@
 """Evaluates every kept checkpoint of a training run and names the best one.
 
 Usage: .venv/bin/python scripts/select_checkpoint.py RUN_DIR [--scenario circle_crossing] [--humans 5 10 17]
-       [--episodes 200] [--seed 500] [--crowd-reacts yes|no] [--last K] [--filter] [--stop]
+       [--episodes 200] [--seed 500] [--crowd-reacts yes|no] [--last K] [--filter] [--stop] [--base instant|plant]
 Reads RUN_DIR/checkpoints/policy_*.safetensors (written by `conav train --keep-checkpoints`),
 evaluates each on the scenario (default circle crossing) at each human count with a validation seed (not the Table 1
 seed, 1000, so the selection does not tune on the test episodes), prints one row per checkpoint
@@ -27,8 +27,8 @@ from conav_drake.world.world import CoNavWorld
 
 
 def evaluate(checkpoint: Path, scenario_name: str, humans: int, episodes: int, seed: int, reacts: bool,
-             safety_filter: bool = False, stop: bool = False) -> dict:
-    scenario = scenario_config(scenario_name, humans=humans, crowd_reacts=reacts)
+             safety_filter: bool = False, stop: bool = False, base: str | None = None) -> dict:
+    scenario = scenario_config(scenario_name, humans=humans, crowd_reacts=reacts, base=base)
     world = CoNavWorld(scenario_for_policy(scenario, str(checkpoint)), min(64, episodes), seed=seed)
     policy = load_any_policy(str(checkpoint), world)
     if safety_filter or stop:
@@ -48,6 +48,7 @@ def main() -> None:
     parser.add_argument("--last", type=int, default=None, help="only the last K checkpoints")
     parser.add_argument("--filter", action="store_true", help="evaluate with the OSQP safety filter")
     parser.add_argument("--stop", action="store_true", help="evaluate with the safety stop")
+    parser.add_argument("--base", choices=("instant", "plant"), help="how the base follows its command (conav evaluate --base)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoints = sorted((args.run_dir / "checkpoints").glob("policy_*.safetensors"))
@@ -58,7 +59,7 @@ def main() -> None:
     rows = []
     for checkpoint in tqdm(checkpoints, desc="checkpoints"):
         cells = {h: evaluate(checkpoint, args.scenario, h, args.episodes, args.seed, args.crowd_reacts == "yes",
-                          args.filter, args.stop) for h in args.humans}
+                          args.filter, args.stop, args.base) for h in args.humans}
         row = {"checkpoint": str(checkpoint),
                "success": float(np.mean([c["success"] for c in cells.values()])),
                "contact_loss": float(np.mean([c["contact_loss"] for c in cells.values()])),
