@@ -22,7 +22,7 @@ from tqdm import tqdm
 from conav_drake.control.world_adapter import behind_safety_layer
 from conav_drake.evaluate import run_episodes, summarize
 from conav_drake.policy.runner import load_any_policy, scenario_for_policy
-from conav_drake.world.config import scenario_config
+from conav_drake.world.config import BASE_HELP, BASE_MODELS, scenario_config
 from conav_drake.world.world import CoNavWorld
 
 
@@ -48,7 +48,7 @@ def main() -> None:
     parser.add_argument("--last", type=int, default=None, help="only the last K checkpoints")
     parser.add_argument("--filter", action="store_true", help="evaluate with the OSQP safety filter")
     parser.add_argument("--stop", action="store_true", help="evaluate with the safety stop")
-    parser.add_argument("--base", choices=("instant", "plant"), help="how the base follows its command (conav evaluate --base)")
+    parser.add_argument("--base", choices=tuple(BASE_MODELS), help=BASE_HELP)
     args = parser.parse_args()
     torch.set_num_threads(1)
     checkpoints = sorted((args.run_dir / "checkpoints").glob("policy_*.safetensors"))

@@ -10,6 +10,3 @@ def optional_yes(value: str | None) -> bool | None:
     """A `--flag {yes,no}` option that overrides a config only when given: True, False or None."""
     return None if value is None else value == "yes"
 
-
-BASE_HELP = ("how the base follows its command: 'instant' (the paper's holonomic robot) or 'plant' (the Drake "
-             "diagram's: 0.0507 s lag, at most 6.58 m/s^2); overrides the scenario's robot config")

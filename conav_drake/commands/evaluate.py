@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from conav_drake.commands import BASE_HELP, POLICY_HELP, optional_yes
-from conav_drake.world.config import SCENARIO_HELP
+from conav_drake.commands import POLICY_HELP, optional_yes
+from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
 ENGINES = ("fast", "drake")
 
@@ -35,7 +35,7 @@ def add_parser(subparsers) -> None:
                       help="drake: episode k alone in a world seeded seed + k, the starts the Drake engine "
                            "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused; "
                            "without --crowd-reacts the crowd reacts, as the Drake engine's default)")
-    fast.add_argument("--base", choices=("instant", "plant"), help=BASE_HELP)
+    fast.add_argument("--base", choices=tuple(BASE_MODELS), help=BASE_HELP)
     fast.add_argument("--safety-layer", action="store_true",
                       help="the OSQP filter and the safety stop between the policy and the world "
                            "(the scenario's filter defaults and the ablation's stop at 0.20 m)")

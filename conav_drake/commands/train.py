@@ -7,9 +7,9 @@ import dataclasses
 import platform as host
 from pathlib import Path
 
-from conav_drake.commands import BASE_HELP, optional_yes
+from conav_drake.commands import optional_yes
 from conav_drake.config import ConfigError
-from conav_drake.world.config import SCENARIO_HELP
+from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
 
 def add_parser(subparsers) -> None:
@@ -29,7 +29,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"),
                         help="override whether humans avoid the robot and patient (crowd.react_to_robot)")
-    parser.add_argument("--base", choices=("instant", "plant"), help=BASE_HELP)
+    parser.add_argument("--base", choices=tuple(BASE_MODELS), help=BASE_HELP)
     parser.add_argument("--patient-velocity-noise", type=float, metavar="MPS",
                         help="override the observed gait velocity's noise std (observation.patient_velocity_noise_mps)")
     parser.add_argument("--goal-input", choices=("goal", "waypoint"),
@@ -70,7 +70,7 @@ def add_parser(subparsers) -> None:
                         help="with --imitate: the distance for --contact-weight (default 0.12 m)")
     parser.add_argument("--obstacle-weight", type=float, metavar="W",
                         help="with --imitate, in scenes with furniture: steps with the robot closer than "
-                             "--obstacle-weight-distance to it count 1 + W times more in the loss (default 0)")
+                             "--obstacle-weight-distance to it count 1 + W times in the loss (default W = 0)")
     parser.add_argument("--obstacle-weight-distance", type=float, metavar="M",
                         help="with --imitate: the distance for --obstacle-weight (default 0.6 m)")
     parser.add_argument("--filter", action="store_true",

@@ -17,7 +17,7 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
   plainly averaged student only half-brakes and loses the patient a step later;
 - likewise (`obstacle_weight` > 0, scenes with furniture) a step with the robot closer than
   `obstacle_weight_distance_m` to a static obstacle (the reward's d_o) counts 1 + obstacle_weight
-  times more: V2 students given the contact weight began to hit the furniture (docs/policy.md,
+  times: V2 students given the contact weight began to hit the furniture (docs/policy.md,
   session 11). The two weights add. The logged `imitation_loss` is then the weighted mean, not
   comparable with runs without the weights.
 

@@ -428,3 +428,6 @@ BASE_MODELS = {
     "instant": (0.0, None),
     "plant": (BASE_VELOCITY_TIME_CONSTANT_S, BASE_MAX_ACCELERATION_MPS2),
 }
+BASE_HELP = (f"how the base follows its command: 'instant' (the paper's holonomic robot) or 'plant' (the Drake "
+             f"diagram's: time constant {BASE_VELOCITY_TIME_CONSTANT_S} s, at most {BASE_MAX_ACCELERATION_MPS2} "
+             f"m/s^2 per axis); overrides the scenario's robot config")

@@ -48,7 +48,9 @@ def patient_velocity(
 ) -> np.ndarray:
     """The patient's velocity (B, 2) over the coming step.
 
-    robot_velocity: the robot's velocity over this step; hands and handle: where both are now.
+    robot_velocity: the robot's command for this step (with the instant base, its velocity over the
+    step; the patient feels the command, as the Drake diagram's PatientGait does); hands and
+    handle: where both are now.
     The offset then evolves as e' = (1 - k dt) e + dt (v_r - v_r,felt): it decays while the robot
     keeps its velocity and grows by dt times any velocity change the patient has not felt yet.
     """

@@ -116,7 +116,8 @@ class PatientFollowPolicy:
     The command is the goal velocity, limited in acceleration, plus the correction that would put
     the handle on the hands within one step; it measures how much contact any robot can keep. A
     base that lags or is acceleration-limited (RobotConfig.velocity_time_constant_s,
-    max_acceleration_mps2) gets the command whose displacement over the step is that one's.
+    max_acceleration_mps2) gets the command whose displacement over the step is that one's (per
+    axis, before the world caps the command's speed, as it caps the instant base's).
     """
 
     def __init__(self, world, acceleration_mps2: float = 1.0, use_map: bool = False, map_margin_m: float = 0.02):

@@ -98,23 +98,33 @@ def base_response(velocity: np.ndarray, command: np.ndarray, dt: float, time_con
     if time_constant_s <= 0.0:
         return displacement + command * rest, np.where(rest > 0.0, command, ramped)
     remaining = command - ramped
-    decay = np.exp(-rest / time_constant_s)
-    displacement = displacement + command * rest - remaining * time_constant_s * (1.0 - decay)
-    return displacement, command - remaining * decay
+    displacement = displacement + command * rest - remaining * time_constant_s * -np.expm1(-rest / time_constant_s)
+    return displacement, command - remaining * np.exp(-rest / time_constant_s)
 
 
 def command_for_displacement(velocity: np.ndarray, displacement: np.ndarray, dt: float, time_constant_s: float,
                              max_acceleration_mps2: float | None, bound_mps: float) -> np.ndarray:
     """(B, 2) the command per axis, within +-bound_mps, whose base_response moves the base by
-    `displacement` over dt from `velocity`: bisection, each axis's displacement growing with its
-    command. Where no command in the bound reaches it, the bound nearest to it."""
+    `displacement` over dt from `velocity`. Where the first-order answer u = (d - v lag) /
+    (dt - lag) stays within the unsaturated band |u - v| <= a_max tau, that is the answer; elsewhere
+    bisection, each axis's displacement growing with its command. Where no command in the bound
+    reaches it, the bound nearest to it."""
+    displacement = np.asarray(displacement, dtype=float)
+    if not np.all(np.isfinite(displacement)):
+        raise ValueError(f"displacement: must be finite, got {displacement.tolist()}")
+    lag = base_lag_s(dt, time_constant_s)
+    linear = (displacement - lag * velocity) / (dt - lag)
+    band = np.inf if max_acceleration_mps2 is None else max_acceleration_mps2 * time_constant_s
+    solved = (np.abs(linear - velocity) <= band) & (np.abs(linear) <= bound_mps)
+    if solved.all():
+        return linear
     low = np.full_like(displacement, -bound_mps)
     high = np.full_like(displacement, bound_mps)
     for _ in range(60):  # 2 bound / 2^60: below float resolution
         middle = 0.5 * (low + high)
         short = base_response(velocity, middle, dt, time_constant_s, max_acceleration_mps2)[0] < displacement
         low, high = np.where(short, middle, low), np.where(short, high, middle)
-    return 0.5 * (low + high)
+    return np.where(solved, linear, 0.5 * (low + high))
 
 
 def base_lag_s(dt: float, time_constant_s: float) -> float:
@@ -369,7 +379,9 @@ class CoNavWorld:
         self.human_velocity = human_velocity
         self.human_position = self.human_position + dt * human_velocity
         self.steps += 1
-        self.path_length += _norm(displacement)
+        instant = config.robot.velocity_time_constant_s == 0.0 and config.robot.max_acceleration_mps2 is None
+        # |v| dt for the instant base, as before the base models: the same bits at any dt.
+        self.path_length += _norm(robot_velocity) * dt if instant else _norm(displacement)
 
         d = self.distances()
         tolerance = config.robot.goal_tolerance_m

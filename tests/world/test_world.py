@@ -195,16 +195,21 @@ def test_the_base_follows_its_command_first_order_and_acceleration_limited():
             x, v = x + h * v, v + h * np.clip((u - v) / tau, -limit, limit)
         return x, v
 
-    v0, u = np.array([[1.0, -0.4], [0.0, 0.1], [0.5, 0.5]]), np.array([[0.0, 0.3], [0.9, 0.12], [-0.5, 0.5]])
+    # Rows: saturating for part of the step, unsaturated, reversing, and (v0 -1, u 2) saturated all step.
+    v0 = np.array([[1.0, -0.4], [0.0, 0.1], [0.5, 0.5], [-1.0, 0.0]])
+    u = np.array([[0.0, 0.3], [0.9, 0.12], [-0.5, 0.5], [2.0, 0.0]])
     for limit in (None, a_max):
         displacement, velocity = base_response(v0, u, dt, tau, limit)
         x, v = euler(v0, u, np.inf if limit is None else limit)
         np.testing.assert_allclose(displacement, x, atol=2e-5)
         np.testing.assert_allclose(velocity, v, atol=2e-5)
-    # Only the limit (tau = 0): a ramp at a_max, then the command.
+    # Only the limit (tau = 0): a ramp at a_max, then the command; at 2 m/s^2 the ramp fills the step.
     displacement, velocity = base_response(np.array([[1.0, 0.0]]), np.zeros((1, 2)), dt, 0.0, 4.0)
     np.testing.assert_allclose(displacement, [[1.0 / (2 * 4.0), 0.0]])
     np.testing.assert_allclose(velocity, [[0.0, 0.0]])
+    displacement, velocity = base_response(np.array([[1.0, 0.0]]), np.zeros((1, 2)), dt, 0.0, 2.0)
+    np.testing.assert_allclose(displacement, [[0.1875, 0.0]])
+    np.testing.assert_allclose(velocity, [[0.5, 0.0]])
     # From 1 m/s a stop command runs the plant's base on 0.08 m (first order alone: 0.05 m).
     assert 0.080 < base_response(np.array([[1.0, 0.0]]), np.zeros((1, 2)), dt, tau, a_max)[0][0, 0] < 0.086
     assert 0.049 < base_lag_s(dt, tau) < 0.051 and base_lag_s(dt, 0.0) == 0.0
@@ -218,6 +223,11 @@ def test_the_base_follows_its_command_first_order_and_acceleration_limited():
     np.testing.assert_allclose(base_response(np.array([[1.0, 0.0], [0.3, 0.3]]), found, dt, tau, a_max)[0], target, atol=1e-12)
     unreachable = command_for_displacement(np.array([[1.0, 0.0]]), np.array([[-0.5, 0.0]]), dt, tau, a_max, 2.0)
     np.testing.assert_allclose(unreachable, [[-2.0, 0.0]], atol=1e-12)
+    # Unsaturated (small changes, or no limit): the first-order closed form.
+    small = command_for_displacement(np.array([[0.5, 0.2]]), np.array([[0.13, 0.06]]), dt, tau, None, 2.0)
+    np.testing.assert_allclose(base_response(np.array([[0.5, 0.2]]), small, dt, tau)[0], [[0.13, 0.06]], atol=1e-15)
+    with pytest.raises(ValueError, match="displacement: must be finite"):
+        command_for_displacement(np.zeros((1, 2)), np.array([[np.nan, 0.0]]), dt, tau, a_max, 2.0)
 
     # In the world: both episodes at 1 m/s, then told to stop.
     def stop_from_full_speed(base):
@@ -383,8 +393,19 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--base", "plant"])
     with pytest.raises(ConfigError, match="--base apply to --engine fast only"):
         args.func(args)
-    # The fast world's safety filter predicts the handle with the scenario's base lag.
+    # The fast world's safety filter predicts the handle with the scenario's base lag, up to dt / 2.
     from conav_drake.control.safety_filter import SafetyFilterConfig
+
+    slow = from_dict(ScenarioConfig, {"robot": {"velocity_time_constant_s": 0.3}})
+    with pytest.raises(ConfigError, match=r"robot.velocity_time_constant_s: the safety filter models a base lag of at most dt / 2 = 0.125 s"):
+        SafetyFilterConfig.for_scenario(slow)
+    # The Drake engine's base is the plant: a scenario with the fast world's base model is refused.
+    from conav_drake.diagram import CoNavDiagramConfig, episode_world
+
+    lagging = tmp_path / "lagging.yaml"
+    lagging.write_text("kind: circle_crossing\nrobot: {velocity_time_constant_s: 0.05}\n")
+    with pytest.raises(ConfigError, match="robot.velocity_time_constant_s, robot.max_acceleration_mps2: the fast world's model"):
+        episode_world(CoNavDiagramConfig(scenario=str(lagging), humans=0))
 
     scenario = scenario_config("circle_crossing", base="plant")
     assert SafetyFilterConfig.for_scenario(scenario).base_lag_s == BASE_VELOCITY_TIME_CONSTANT_S
