@@ -216,9 +216,9 @@ class SafetyFilterConfig:
     patient_led_gain_per_s: float = 2.0
     # Time constant of the base's velocity tracking (s): the contact rows then predict the handle
     # as a first-order lag from the base's velocity now to u. 0: the base takes u at once (Eq. 8,
-    # the fast world's default); the Drake diagram sets its plant's mass / damping (docs/diagram.md),
-    # `for_scenario` the fast world's RobotConfig.velocity_time_constant_s. The base's acceleration
-    # limit is not modelled: stopping from 1 m/s, the plant's base runs on 3 cm more than these rows predict.
+    # the fast world's default); the Drake diagram sets its plant's mass / damping (docs/diagram.md).
+    # The base's acceleration limit is not modelled: stopping from 1 m/s, the plant's base runs on
+    # 3 cm more than these rows predict.
     base_lag_s: float = 0.0
     max_humans: int = 8  # the nearest ones by edge distance get a row each
     max_obstacles: int = 8  # nearest obstacle points / segment closest points
@@ -237,17 +237,14 @@ class SafetyFilterConfig:
 
     @classmethod
     def for_scenario(cls, scenario) -> SafetyFilterConfig:
-        """The defaults with a scenario's control tick, speed limit and base lag (duck-typed ScenarioConfig), and
+        """The defaults with a scenario's control tick and speed limit (duck-typed ScenarioConfig), and
         its obstacle margin beyond the distance the reward counts as a static collision (Eq. 6's
         d_o < 0.3 m ends an episode, so a filter that let the base within 0.05 m of furniture would
         allow it)."""
         margin = scenario.reward.static_distance_m + cls.obstacle_margin_m
-        lag = scenario.robot.velocity_time_constant_s
-        if lag > scenario.dt_s / 2:
-            raise ConfigError(f"robot.velocity_time_constant_s: the safety filter models a base lag of at most "
-                              f"dt / 2 = {scenario.dt_s / 2:g} s, got {lag:g}")
-        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps, obstacle_margin_m=margin,
-                   base_lag_s=lag)
+        # base_lag_s stays 0 even for a scenario whose base lags (RobotConfig.velocity_time_constant_s):
+        # in the fast world the lag rows made the filter fail (docs/control.md, session 12).
+        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps, obstacle_margin_m=margin)
 
     def __post_init__(self) -> None:
         check_positive("dt_s", self.dt_s)

@@ -393,12 +393,10 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--base", "plant"])
     with pytest.raises(ConfigError, match="--base apply to --engine fast only"):
         args.func(args)
-    # The fast world's safety filter predicts the handle with the scenario's base lag, up to dt / 2.
+    # The fast world's safety filter keeps base_lag_s = 0 whatever the base (docs/control.md, session 12).
     from conav_drake.control.safety_filter import SafetyFilterConfig
 
-    slow = from_dict(ScenarioConfig, {"robot": {"velocity_time_constant_s": 0.3}})
-    with pytest.raises(ConfigError, match=r"robot.velocity_time_constant_s: the safety filter models a base lag of at most dt / 2 = 0.125 s"):
-        SafetyFilterConfig.for_scenario(slow)
+    assert SafetyFilterConfig.for_scenario(scenario_config("circle_crossing", base="plant")).base_lag_s == 0.0
     # The Drake engine's base is the plant: a scenario with the fast world's base model is refused.
     from conav_drake.diagram import CoNavDiagramConfig, episode_world
 
@@ -406,10 +404,6 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     lagging.write_text("kind: circle_crossing\nrobot: {velocity_time_constant_s: 0.05}\n")
     with pytest.raises(ConfigError, match="robot.velocity_time_constant_s, robot.max_acceleration_mps2: the fast world's model"):
         episode_world(CoNavDiagramConfig(scenario=str(lagging), humans=0))
-
-    scenario = scenario_config("circle_crossing", base="plant")
-    assert SafetyFilterConfig.for_scenario(scenario).base_lag_s == BASE_VELOCITY_TIME_CONSTANT_S
-    assert SafetyFilterConfig.for_scenario(scenario_config("circle_crossing")).base_lag_s == 0.0
 
 
 @pytest.mark.parametrize("model", ["orca", "social_force"])
