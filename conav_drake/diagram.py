@@ -264,7 +264,7 @@ def episode_world(config: CoNavDiagramConfig):
     if scenario.robot.slow_episode_probability > 0.0:
         raise ConfigError("robot.slow_episode_probability: a training option of the fast world; the "
                           "diagram's base has one top speed (robot.max_speed_mps), so set it to 0")
-    if scenario.robot.velocity_time_constant_s != 0.0 or scenario.robot.max_acceleration_mps2 is not None:
+    if not scenario.robot.instant_base:
         raise ConfigError("robot.velocity_time_constant_s, robot.max_acceleration_mps2: the fast world's model of "
                           "the base; the diagram's base is the plant itself, so leave them at 0 and null")
     world = CoNavWorld(scenario_for_policy(scenario, config.policy), 1, config.seed)

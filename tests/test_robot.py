@@ -136,8 +136,9 @@ def test_models_load_into_a_bare_plant():
     assert plant.num_model_instances() == 5  # world, default, base, arm, patient
 
 
-@pytest.mark.parametrize("speed", [0.5, 1.0])
-def test_base_velocity_control_moves_base_and_arm_stays_locked(speed):
+def _driven_plant(speed: float):
+    """The robot and patient plant (SAP, 10 ms) with both driven at `speed` m/s along x by
+    constant sources: (simulator, plant, robot, plant_context, the two sources)."""
     builder = DiagramBuilder()
     plant, _, robot, patient = add_co_navigation_plant(
         builder, MultibodyPlantConfig(time_step=0.01, discrete_contact_approximation="sap")
@@ -149,6 +150,12 @@ def test_base_velocity_control_moves_base_and_arm_stays_locked(speed):
     simulator = Simulator(builder.Build())
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     set_default_start_state(plant, plant_context, robot, patient)
+    return simulator, plant, robot, plant_context, (command, walker)
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.0])
+def test_base_velocity_control_moves_base_and_arm_stays_locked(speed):
+    simulator, plant, robot, plant_context, _ = _driven_plant(speed)
     simulator.AdvanceTo(1.0)
     x, y, yaw = plant.GetPositions(plant_context, robot.base_instance)
     # The PD velocity loop lags by its time constant (~0.05 s): x = v (t - tau).
@@ -167,26 +174,16 @@ def test_the_fast_worlds_plant_base_is_the_plants():
     from conav_drake.robot import base_velocity_time_constant
     from conav_drake.world.world import base_response
 
-    builder = DiagramBuilder()
-    plant, _, robot, patient = add_co_navigation_plant(
-        builder, MultibodyPlantConfig(time_step=0.01, discrete_contact_approximation="sap")
-    )
+    simulator, plant, robot, plant_context, sources = _driven_plant(1.0)
     tau = base_velocity_time_constant(plant, robot, ActuationConfig())
     assert tau == pytest.approx(platform.BASE_VELOCITY_TIME_CONSTANT_S, abs=1e-4)
-    command = builder.AddSystem(ConstantVectorSource([0, 0, 0, 1.0, 0, 0]))
-    builder.Connect(command.get_output_port(), plant.get_desired_state_input_port(robot.base_instance))
-    walker = builder.AddSystem(ConstantVectorSource([0] * 5 + [1.0, 0, 0, 0, 0]))
-    builder.Connect(walker.get_output_port(), plant.get_desired_state_input_port(patient.instance))
-    simulator = Simulator(builder.Build())
     context = simulator.get_mutable_context()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    set_default_start_state(plant, plant_context, robot, patient)
     simulator.AdvanceTo(0.05)  # starting, the actuators saturate: a ramp at the limit
     ramp = plant.GetVelocities(plant_context, robot.base_instance)[0] / 0.05
     assert ramp == pytest.approx(platform.BASE_MAX_ACCELERATION_MPS2, rel=0.01)
     simulator.AdvanceTo(1.0)
     before = plant.GetPositions(plant_context, robot.base_instance)[0]
-    for source in (command, walker):  # both stop
+    for source in sources:  # both stop
         source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).set_value(np.zeros(source.get_output_port().size()))
     simulator.AdvanceTo(1.25)
     moved = plant.GetPositions(plant_context, robot.base_instance)[0] - before

@@ -9,4 +9,3 @@ POLICY_HELP = ("a scripted policy (straight, orca, patient_follow, path_follow, 
 def optional_yes(value: str | None) -> bool | None:
     """A `--flag {yes,no}` option that overrides a config only when given: True, False or None."""
     return None if value is None else value == "yes"
-

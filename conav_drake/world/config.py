@@ -55,6 +55,11 @@ class RobotConfig:
     velocity_time_constant_s: float = 0.0
     max_acceleration_mps2: float | None = None
 
+    @property
+    def instant_base(self) -> bool:
+        """Whether the base moves at its command over the whole step (no lag, no acceleration limit)."""
+        return self.velocity_time_constant_s == 0.0 and self.max_acceleration_mps2 is None
+
     def __post_init__(self) -> None:
         check_range("radius_m", self.radius_m, 0.05, 2.0)
         check_range("velocity_time_constant_s", self.velocity_time_constant_s, 0.0, 1.0)

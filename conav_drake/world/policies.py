@@ -140,8 +140,8 @@ class PatientFollowPolicy:
         size = np.linalg.norm(change, axis=-1, keepdims=True)
         goal = w.robot_velocity + change * np.minimum(1.0, self.max_step / np.where(size > 0, size, 1.0))
         robot = w.config.robot
-        if robot.velocity_time_constant_s == 0.0 and robot.max_acceleration_mps2 is None:
-            return goal + w.hands_offset() / dt  # the instantaneous base
+        if robot.instant_base:
+            return goal + w.hands_offset() / dt
         return command_for_displacement(w.robot_velocity, goal * dt + w.hands_offset(), dt, robot.velocity_time_constant_s,
                                         robot.max_acceleration_mps2, 2.0 * robot.max_speed_mps)
 

@@ -379,9 +379,8 @@ class CoNavWorld:
         self.human_velocity = human_velocity
         self.human_position = self.human_position + dt * human_velocity
         self.steps += 1
-        instant = config.robot.velocity_time_constant_s == 0.0 and config.robot.max_acceleration_mps2 is None
         # |v| dt for the instant base, as before the base models: the same bits at any dt.
-        self.path_length += _norm(robot_velocity) * dt if instant else _norm(displacement)
+        self.path_length += _norm(robot_velocity) * dt if config.robot.instant_base else _norm(displacement)
 
         d = self.distances()
         tolerance = config.robot.goal_tolerance_m

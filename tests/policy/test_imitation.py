@@ -20,9 +20,9 @@ def teacher_agreement(trainer: ImitationTrainer, batch: dict) -> float:
     return float(np.mean(np.linalg.norm((mean - batch["labels"]).numpy(), axis=-1)))
 
 
-def make_imitation(out_dir, total_steps, seed=0, observation=None, **imitation):
+def make_imitation(out_dir, total_steps, seed=0, observation=None, scenario_name="circle_crossing", **imitation):
     torch.manual_seed(seed)
-    scenario = scenario_config("circle_crossing", humans=2, crowd_reacts=True)
+    scenario = scenario_config(scenario_name, humans=2, crowd_reacts=True)
     if observation:
         scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **observation))
     config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, learning_rate=3e-3)
@@ -115,12 +115,7 @@ def test_a_distance_the_episode_cannot_reach_is_refused(tmp_path):
 
 def test_obstacle_weight_marks_the_steps_near_furniture(tmp_path):
     def trainer_in_the_ward(**imitation):
-        torch.manual_seed(0)
-        scenario = scenario_config("ward_crossing", humans=2, crowd_reacts=True)
-        config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=0)
-        env = CoNavVectorEnv(scenario, config.num_envs, seed=0)
-        return ImitationTrainer(env, make_network_for(env, "v1", TINY), config, 32, tmp_path,
-                                imitation=ImitationConfig(**imitation))
+        return make_imitation(tmp_path, total_steps=32, scenario_name="ward_crossing", **imitation)
 
     # 1.5 m (rather than the default 0.6) so that a short rollout has steps on both sides.
     trainer = trainer_in_the_ward(obstacle_weight=5.0, obstacle_weight_distance_m=1.5, contact_weight=2.0)
