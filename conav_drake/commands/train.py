@@ -44,7 +44,11 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
-    parser.add_argument("--init", type=Path, help="start from this policy checkpoint's weights (a curriculum stage)")
+    start = parser.add_mutually_exclusive_group()
+    start.add_argument("--init", type=Path, help="start from this policy checkpoint's weights (a curriculum stage)")
+    start.add_argument("--warm-start", type=Path, metavar="CHECKPOINT",
+                       help="start from another architecture's checkpoint wherever the two agree, e.g. V2 from "
+                       "a V1: new inputs get zero weights, new edges a fresh initialisation (checkpoint.warm_start)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--learning-rate", type=float, default=3e-4)
@@ -161,6 +165,11 @@ def run(args: argparse.Namespace) -> int:
 
         init_meta = load_weights_into(network, args.init)
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
+    if args.warm_start is not None:
+        from conav_drake.policy.checkpoint import warm_start
+
+        report = warm_start(network, args.warm_start)
+        meta["warm_started_from"] = {key: report[key] for key in ("path", "widened", "new", "dropped", "training")}
     # ImitationConfig's field for each imitation option, so an error names the option typed.
     flags = {"--beta-decay-fraction": "beta_decay_fraction", "--beta-start": "beta_start",
              "--contact-weight": "contact_weight", "--contact-weight-distance": "contact_weight_distance_m",

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
@@ -94,4 +95,58 @@ def load_weights_into(network: CoNavNetwork, path: str | Path) -> dict:
     return metadata
 
 
-__all__ = ["CheckpointError", "save_policy", "load_policy", "load_weights_into", "read_metadata"]
+# The input weights that may grow between architectures, with the named input blocks they read.
+_GROWABLE_INPUTS = {
+    "node.weight_ih": lambda config: config.node_inputs,
+    "patient_edge.embed.0.weight": lambda config: config.patient_inputs,
+}
+
+
+def _is_prefix(short: tuple, long: tuple) -> bool:
+    return len(short) < len(long) and long[: len(short)] == short
+
+
+def warm_start(network: CoNavNetwork, path: str | Path) -> dict:
+    """Copies a checkpoint of another architecture into `network` wherever the two agree.
+
+    A parameter of the same name and shape is copied. An input weight whose inputs grew at the end
+    (RNN_p's hands-handle offset after v_p; RNN_n's lidar or patient block after [att, x], in
+    NetworkConfig.node_inputs' order) keeps the checkpoint's columns and gets zeros for the new
+    ones, so the new inputs start out ignored. Parameters the checkpoint lacks (V2's
+    lidar edge when starting from V1) keep their fresh initialisation; the checkpoint's extra ones
+    are dropped. Any other difference raises CheckpointError naming the parameter.
+
+    Returns {"path", "copied", "widened", "new", "dropped", "training"} (parameter names; the
+    checkpoint's training record).
+    """
+    source, metadata = load_policy(path)
+    theirs = source.state_dict()
+    ours = network.state_dict()
+    report = {"path": str(path), "copied": [], "widened": [], "new": [], "dropped": sorted(set(theirs) - set(ours))}
+    merged = {}
+    for name, target in ours.items():
+        if name not in theirs:
+            report["new"].append(name)
+            merged[name] = target
+            continue
+        weights = theirs[name]
+        layouts = (_GROWABLE_INPUTS[name](source.config), _GROWABLE_INPUTS[name](network.config)) \
+            if name in _GROWABLE_INPUTS else None
+        if weights.shape == target.shape and (layouts is None or layouts[0] == layouts[1]):
+            report["copied"].append(name)
+            merged[name] = weights
+        elif layouts is not None and _is_prefix(*layouts) and weights.shape[0] == target.shape[0]:
+            report["widened"].append(name)
+            merged[name] = torch.cat([weights, weights.new_zeros(target.shape[0], target.shape[1] - weights.shape[1])], dim=1)
+        else:
+            found = f"inputs {list(layouts[0])}, " if layouts else ""
+            wanted = f"inputs {list(layouts[1])}, " if layouts else ""
+            raise CheckpointError(f"{path}: parameter {name} ({found}shape {tuple(weights.shape)}) does not fit "
+                                  f"the {network.config.variant} network's ({wanted}shape {tuple(target.shape)}); "
+                                  f"only {sorted(_GROWABLE_INPUTS)} may differ, by inputs appended at the end")
+    network.load_state_dict(merged, strict=True)
+    report["training"] = metadata.get("training", {})
+    return report
+
+
+__all__ = ["CheckpointError", "save_policy", "load_policy", "load_weights_into", "read_metadata", "warm_start"]

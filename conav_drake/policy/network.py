@@ -109,6 +109,23 @@ class NetworkConfig:
         return self.variant == "v2"
 
     @property
+    def node_inputs(self) -> tuple[str, ...]:
+        """RNN_n's input blocks in the order they are concatenated, each node_embedding_size wide."""
+        blocks = ("attention", "robot_node")
+        if self.uses_lidar and self.lidar_path == "attention_and_node":
+            blocks += ("lidar",)
+        if self.uses_patient and self.patient_path == "attention_and_node":
+            blocks += ("patient",)
+        return blocks
+
+    @property
+    def patient_inputs(self) -> tuple[str, ...]:
+        """RNN_p's input entries in order (empty for DS-RNN)."""
+        if not self.uses_patient:
+            return ()
+        return ("patient_velocity",) + (("patient_offset",) if self.patient_offset else ())
+
+    @property
     def observation_keys(self) -> tuple[str, ...]:
         """The observation entries the network reads."""
         return OBSERVATION_KEYS[self.variant] + (("patient_offset",) if self.patient_offset else ())
@@ -147,7 +164,7 @@ class CoNavNetwork(nn.Module):
         self.spatial_edge = _EdgeRnn(2, c.edge_embedding_size, c.edge_rnn_size)  # RNN_c
         self.robot_edge = _EdgeRnn(c.robot_temporal_edge_size, c.edge_embedding_size, c.edge_rnn_size)  # RNN_r
         if c.uses_patient:
-            self.patient_edge = _EdgeRnn(2 + 2 * c.patient_offset, c.edge_embedding_size, c.edge_rnn_size)  # RNN_p
+            self.patient_edge = _EdgeRnn(2 * len(c.patient_inputs), c.edge_embedding_size, c.edge_rnn_size)  # RNN_p
         if c.uses_lidar:
             self.lidar_edge = _EdgeRnn(c.lidar_beams, c.edge_embedding_size, c.edge_rnn_size)  # RNN_s
         self.query = nn.Linear(c.edge_rnn_size, c.attention_size, bias=False)  # W_Q
@@ -156,14 +173,11 @@ class CoNavNetwork(nn.Module):
         self.attention_embed = nn.Sequential(
             nn.Linear(2 * c.edge_rnn_size, c.node_embedding_size), nn.ReLU()
         )
-        node_inputs = 2
-        if c.uses_lidar and c.lidar_path == "attention_and_node":
+        if "lidar" in c.node_inputs:
             self.lidar_embed = nn.Sequential(nn.Linear(c.edge_rnn_size, c.node_embedding_size), nn.ReLU())
-            node_inputs += 1
-        if c.uses_patient and c.patient_path == "attention_and_node":
+        if "patient" in c.node_inputs:
             self.patient_embed = nn.Sequential(nn.Linear(c.edge_rnn_size, c.node_embedding_size), nn.ReLU())
-            node_inputs += 1
-        self.node = nn.GRUCell(node_inputs * c.node_embedding_size, c.node_rnn_size)  # RNN_n
+        self.node = nn.GRUCell(len(c.node_inputs) * c.node_embedding_size, c.node_rnn_size)  # RNN_n
         self.actor = nn.Sequential(
             nn.Linear(c.node_rnn_size, c.head_size), nn.Tanh(), nn.Linear(c.head_size, c.head_size), nn.Tanh()
         )
@@ -240,9 +254,9 @@ class CoNavNetwork(nn.Module):
         att = (alpha[..., None] * v).sum(dim=1)  # (B, H)
         # Eq. 4: o^t = RNN_n(o^{t-1}, [att^t, x^t]); the robot edge joins att as in DS-RNN.
         node_inputs = [self.attention_embed(torch.cat([att, s_r], dim=1)), self.node_embed(obs["robot_node"])]
-        if c.uses_lidar and c.lidar_path == "attention_and_node":
+        if "lidar" in c.node_inputs:
             node_inputs.append(self.lidar_embed(s_s))
-        if c.uses_patient and c.patient_path == "attention_and_node":
+        if "patient" in c.node_inputs:
             node_inputs.append(self.patient_embed(s_p))
         o = self.node(torch.cat(node_inputs, dim=1), hidden["node"])
         new_hidden["node"] = o

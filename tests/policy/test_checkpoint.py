@@ -7,6 +7,7 @@ from conav_drake.policy.checkpoint import (
     load_weights_into,
     read_metadata,
     save_policy,
+    warm_start,
 )
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig
 
@@ -97,3 +98,73 @@ def test_the_sampling_policy_draws_around_the_mean():
     noise = sampled - mean
     assert 0.1 < noise.std() < 0.3  # the shipped V1's std is about 0.2 m/s per axis
     assert abs(noise.mean()) < 0.1
+
+
+def _saved(tmp_path, name, **config):
+    torch.manual_seed(1)
+    network = CoNavNetwork(NetworkConfig(**config))
+    path = tmp_path / f"{name}.safetensors"
+    save_policy(path, network, training={"steps": 7})
+    return network, path
+
+
+def _observation(lidar_beams=91, with_offset=False):
+    generator = torch.Generator().manual_seed(3)
+    obs = {
+        "spatial_edges": torch.randn(4, 5, 2, generator=generator),
+        "visible_mask": torch.rand(4, 5, generator=generator) > 0.3,
+        "robot_node": torch.randn(4, 9, generator=generator),
+        "robot_temporal_edge": torch.randn(4, 4, generator=generator),
+        "patient_velocity": torch.randn(4, 2, generator=generator),
+        "lidar": torch.rand(4, lidar_beams, generator=generator) * 5,
+    }
+    if with_offset:
+        obs["patient_offset"] = torch.randn(4, 2, generator=generator)
+    return obs
+
+
+def test_warm_start_gives_new_inputs_zero_weights_and_keeps_the_function(tmp_path):
+    source, path = _saved(tmp_path, "v1", variant="v1")
+    torch.manual_seed(2)
+    network = CoNavNetwork(NetworkConfig(variant="v1", patient_offset=True, patient_path="attention_and_node"))
+    fresh = {name: t.clone() for name, t in network.state_dict().items()}
+    report = warm_start(network, path)
+    assert report["widened"] == ["patient_edge.embed.0.weight", "node.weight_ih"]
+    assert set(report["new"]) == {"patient_embed.0.weight", "patient_embed.0.bias"}
+    assert report["dropped"] == [] and report["training"] == {"steps": 7}
+    state = network.state_dict()
+    for name in report["copied"]:
+        torch.testing.assert_close(state[name], source.state_dict()[name], msg=name)
+    for name in report["new"]:
+        torch.testing.assert_close(state[name], fresh[name], msg=name)
+    # The offset and the patient block start out ignored: the warm network acts as its source.
+    with_offset, plain = _observation(with_offset=True), _observation()
+    hidden = network.initial_hidden(4, 5)
+    torch.testing.assert_close(network(with_offset, hidden).mean, source(plain, source.initial_hidden(4, 5)).mean)
+    with_offset["patient_offset"] += 0.3
+    torch.testing.assert_close(network(with_offset, hidden).mean, source(plain, source.initial_hidden(4, 5)).mean)
+
+
+def test_warm_start_v2_from_v1_adds_the_lidar_edge(tmp_path):
+    source, path = _saved(tmp_path, "v1", variant="v1", patient_offset=True)
+    network = CoNavNetwork(NetworkConfig(variant="v2", patient_offset=True, lidar_beams=182))
+    report = warm_start(network, path)
+    assert report["widened"] == ["node.weight_ih"]
+    assert all(name.startswith(("lidar_edge.", "lidar_embed.")) for name in report["new"])
+    node = network.state_dict()["node.weight_ih"]
+    width = network.config.node_embedding_size
+    torch.testing.assert_close(node[:, : 2 * width], source.state_dict()["node.weight_ih"])
+    assert torch.count_nonzero(node[:, 2 * width:]) == 0
+
+
+def test_warm_start_refuses_what_does_not_fit(tmp_path):
+    _, path = _saved(tmp_path, "v1_patient_node", variant="v1", patient_path="attention_and_node")
+    # Same shape, but RNN_n's third block is the lidar here and the patient edge there.
+    with pytest.raises(CheckpointError, match=r"node.weight_ih \(inputs \['attention', 'robot_node', 'patient'\]"):
+        warm_start(CoNavNetwork(NetworkConfig(variant="v2")), path)
+    _, path = _saved(tmp_path, "small", variant="v1", edge_rnn_size=64)
+    with pytest.raises(CheckpointError, match="spatial_edge.rnn.weight_ih"):
+        warm_start(CoNavNetwork(NetworkConfig(variant="v1")), path)
+    (tmp_path / "junk.safetensors").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable safetensors file"):
+        warm_start(CoNavNetwork(NetworkConfig(variant="v1")), tmp_path / "junk.safetensors")

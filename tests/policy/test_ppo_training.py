@@ -162,6 +162,19 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert "not a readable safetensors file" in capsys.readouterr().err
     assert main([*run[:-3], "--out", str(tmp_path / "other"), "--steps", "64", "--init", "models/policies/v2.safetensors"]) == 2
     assert "architecture mismatch" in capsys.readouterr().err
+    # --warm-start: V2 from the V1 just trained; a checkpoint that does not fit is one line.
+    warm = [*run[:-3], "--model", "v2", "--scenario", "ward_crossing", "--steps", "64", "--no-progress"]
+    assert main([*warm, "--out", str(tmp_path / "warm"), "--warm-start", str(tmp_path / "run" / "policy.safetensors")]) == 0
+    recorded = read_metadata(tmp_path / "warm" / "policy.safetensors")["training"]["warm_started_from"]
+    assert recorded["widened"] == ["node.weight_ih"] and "lidar_edge.rnn.weight_ih" in recorded["new"]
+    patient_node = tmp_path / "patient_node"
+    assert main([*run[:-3], "--out", str(patient_node), "--steps", "64", "--patient-path", "attention_and_node"]) == 0
+    capsys.readouterr()
+    assert main([*warm, "--out", str(tmp_path / "bad_warm"), "--warm-start", str(patient_node / "policy.safetensors")]) == 2
+    assert "parameter node.weight_ih (inputs ['attention', 'robot_node', 'patient']" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="2"):
+        main([*warm, "--out", str(tmp_path / "bad_warm"), "--warm-start", "x.safetensors", "--init", "y"])
+    assert "not allowed with argument" in capsys.readouterr().err
     (tmp_path / "run" / "trainer_state.pt").write_bytes(b"damaged")
     assert main([*run, "--steps", "64", "--resume"]) == 2
     assert "cannot resume from a corrupt trainer state" in capsys.readouterr().err
