@@ -40,6 +40,7 @@ from conav_drake.config import ConfigError, check_range, to_dict
 from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
+from conav_drake.control.world_adapter import EKF_TICK_GAIN
 from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 from conav_drake.world.config import RewardConfig
 
@@ -69,6 +70,9 @@ class AblationConfig:
     seed: int = 0
     workers: int = 2  # local processes; cells are the unit of work
     human_source: Literal["truth", "belief"] = "truth"
+    # The filter's gait velocity: the observation's through a first-order lag of this gain per tick
+    # (world_adapter.GaitVelocityEstimate; the default is the diagram EKF's, 1 the raw observation).
+    gait_velocity_gain: float = EKF_TICK_GAIN
     # Overrides every scenario's crowd.react_to_robot (None: the scenario's own, DS-RNN's False).
     crowd_reacts: bool | None = None
     filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
@@ -105,6 +109,7 @@ class AblationConfig:
             check_range(f"episodes_per_policy.{name}", count, 1, 10**7)
         check_range("batch", self.batch, 1, 4096)
         check_range("workers", self.workers, 1, 256)
+        check_range("gait_velocity_gain", self.gait_velocity_gain, 1e-6, 1.0)
 
         for name, path in self.checkpoints.items():
             if name not in LEARNED:
@@ -196,7 +201,8 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
         policy = make_policy(cell.policy, world)
     filter_layer = None
     if cell.filter != "off":
-        filter_layer = FilterLayer(world, config.filter_variants[cell.filter], config.human_source)
+        filter_layer = FilterLayer(world, config.filter_variants[cell.filter], config.human_source,
+                                   config.gait_velocity_gain)
     stop_layer = StopLayer(world, config.stop) if cell.stop == "on" else None
     records = run_episodes(world, SafetyStack(policy, filter_layer, stop_layer), cell.episodes)
     summary = summarize(records)

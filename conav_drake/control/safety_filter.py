@@ -237,14 +237,13 @@ class SafetyFilterConfig:
 
     @classmethod
     def for_scenario(cls, scenario) -> SafetyFilterConfig:
-        """The defaults with a scenario's control tick and speed limit (duck-typed ScenarioConfig), and
-        its obstacle margin beyond the distance the reward counts as a static collision (Eq. 6's
-        d_o < 0.3 m ends an episode, so a filter that let the base within 0.05 m of furniture would
-        allow it)."""
+        """The defaults with a scenario's control tick, speed limit and base time constant
+        (duck-typed ScenarioConfig; `base_lag_s` 0 for the instant base), and its obstacle margin
+        beyond the distance the reward counts as a static collision (Eq. 6's d_o < 0.3 m ends an
+        episode, so a filter that let the base within 0.05 m of furniture would allow it)."""
         margin = scenario.reward.static_distance_m + cls.obstacle_margin_m
-        # base_lag_s stays 0 even for a scenario whose base lags (RobotConfig.velocity_time_constant_s):
-        # in the fast world the lag rows made the filter fail (docs/control.md, session 12).
-        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps, obstacle_margin_m=margin)
+        return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps, obstacle_margin_m=margin,
+                   base_lag_s=scenario.robot.velocity_time_constant_s)
 
     def __post_init__(self) -> None:
         check_positive("dt_s", self.dt_s)

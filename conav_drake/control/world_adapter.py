@@ -9,7 +9,8 @@ world package is imported):
   field of view, humans out of view extrapolated at their last seen velocity);
 - static obstacles: the world's obstacle edges as segments (the map);
 - patient: the hands' position from the world (the fast world has no position estimator; the
-  Drake diagram's EKF supplies it there) and the observation's noisy gait velocity.
+  Drake diagram's EKF supplies it there) and the observation's noisy gait velocity, which the
+  filter reads through `GaitVelocityEstimate`, a first-order stand-in for the EKF's lag.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from conav_drake.control.safety_stop import (
     growth_rates,
     stop_before_contact_loss,
 )
+from conav_drake.config import check_range
 from conav_drake.control.state import CoNavBatch, CoNavState
 from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 
@@ -46,8 +48,9 @@ def _crowd(world, human_source: HumanSource, sensing_range_m: float):
 
 
 def episode_batch(world, observation, human_source: HumanSource = "truth",
-                  sensing_range_m: float = LIDAR_RANGE_MAX_M) -> CoNavBatch:
-    """All episodes of `world` as one CoNavBatch (see the module docstring for what it holds)."""
+                  sensing_range_m: float = LIDAR_RANGE_MAX_M, patient_velocity: np.ndarray | None = None) -> CoNavBatch:
+    """All episodes of `world` as one CoNavBatch (see the module docstring for what it holds);
+    `patient_velocity` replaces the observation's gait velocity when given."""
     positions, velocities, mask = _crowd(world, human_source, sensing_range_m)
     edges = world.edges
     return CoNavBatch.from_arrays(
@@ -61,7 +64,8 @@ def episode_batch(world, observation, human_source: HumanSource = "truth",
         obstacle_segments=np.stack([edges.start, edges.end], axis=2),
         segment_mask=edges.mask,
         patient_position=world.patient_position,
-        patient_velocity=np.asarray(observation["patient_velocity"], dtype=float),
+        patient_velocity=np.asarray(observation["patient_velocity"] if patient_velocity is None else patient_velocity,
+                                    dtype=float),
         handle_in_base=np.asarray(HANDLE_IN_BASE[:2]),
         robot_velocity=world.robot_velocity,
     )
@@ -95,11 +99,58 @@ def episode_states(world, observation, human_source: HumanSource = "truth",
     return states
 
 
-class FilterLayer:
-    """The batched SafetyFilter over the world's episodes (one warm-started OSQP pair each)."""
+# The Drake diagram's EKF (10 Hz scans, acceleration std 0.5 m/s^2, leg-midpoint std 0.03 m) has
+# taken up 51-75 % of a step in the gait velocity one 0.25 s tick after it, depending on where the
+# step falls between scans: 64 % on average (tests/control/test_world_adapter.py measures it).
+EKF_TICK_GAIN = 0.64
 
-    def __init__(self, world, config: SafetyFilterConfig, human_source: HumanSource = "truth"):
+
+class GaitVelocityEstimate:
+    """The gait velocity the filter reads in the fast world: the observation's, through a first-order
+    lag with gain `gain` per tick, restarting at each episode's first observation.
+
+    The fast world observes the patient's velocity over the last step (plus noise), which follows
+    the robot's command of a tick before. Rows that trust it make a two-tick limit cycle with the
+    coupled patient: a braking command slows the patient a tick later, whose slow velocity then
+    holds the next command back, and so on (docs/control.md, session 13). The diagram's filter reads
+    the EKF, whose estimate lags a velocity step by about a tick; this gives the fast world's
+    filter the same lag. gain 1 is the raw observation.
+    """
+
+    def __init__(self, gain: float = EKF_TICK_GAIN):
+        check_range("gait_velocity_gain", gain, 1e-6, 1.0)
+        self.gain = gain
+        self.velocity: np.ndarray | None = None  # (B, 2)
+        self.episode_id: np.ndarray | None = None  # (B,) the episode each row's estimate belongs to
+
+    def __call__(self, observed: np.ndarray, episode_id: np.ndarray) -> np.ndarray:
+        observed = np.asarray(observed, dtype=float)
+        if self.velocity is None or self.velocity.shape != observed.shape:
+            self.velocity, self.episode_id = observed.copy(), np.array(episode_id)
+            return self.velocity.copy()
+        fresh = np.asarray(episode_id) != self.episode_id
+        self.velocity = np.where(fresh[:, None], observed, self.velocity + self.gain * (observed - self.velocity))
+        self.episode_id = np.array(episode_id)
+        return self.velocity.copy()
+
+    def state(self) -> dict[str, np.ndarray]:
+        if self.velocity is None:
+            return {}
+        return {"velocity": self.velocity.copy(), "episode_id": self.episode_id.copy()}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        self.velocity = np.array(state["velocity"]) if state else None
+        self.episode_id = np.array(state["episode_id"]) if state else None
+
+
+class FilterLayer:
+    """The batched SafetyFilter over the world's episodes (one warm-started OSQP pair each), reading
+    the gait velocity through `GaitVelocityEstimate(gait_velocity_gain)`."""
+
+    def __init__(self, world, config: SafetyFilterConfig, human_source: HumanSource = "truth",
+                 gait_velocity_gain: float = EKF_TICK_GAIN):
         self.world, self.human_source = world, human_source
+        self.gait_velocity = GaitVelocityEstimate(gait_velocity_gain)
         self.safety_filter = SafetyFilter(config, batch_size=world.num_envs)
         self.calls = 0
         self.interventions = 0
@@ -107,7 +158,8 @@ class FilterLayer:
         self.solve_times_s: list[float] = []
 
     def __call__(self, observation, actions: np.ndarray) -> np.ndarray:
-        batch = episode_batch(self.world, observation, self.human_source)
+        gait = self.gait_velocity(observation["patient_velocity"], self.world.episode_id)
+        batch = episode_batch(self.world, observation, self.human_source, patient_velocity=gait)
         results = self.safety_filter.filter_batch(batch, actions)
         for result in results:
             self.calls += 1
@@ -224,8 +276,9 @@ class SafetyLayerEnv:
     policy learns to move within the limits it will be deployed with.
 
     The policy's own actions stay what PPO scores; the layer is part of the environment. The
-    filter is stateless here (no warm start, fixed rho), so a resumed run gives the same bits as
-    an uninterrupted one; `state_dict` holds the rest (the last observation, the stop's memory).
+    filter's OSQP problems are stateless here (no warm start, fixed rho), so a resumed run gives
+    the same bits as an uninterrupted one; `state_dict` holds the rest (the last observation, the
+    stop's memory, the filter's gait-velocity estimate).
     """
 
     def __init__(self, env, filter_config: SafetyFilterConfig | None = None,
@@ -273,9 +326,13 @@ class SafetyLayerEnv:
         state = {"observation": {k: torch.from_numpy(np.array(v)) for k, v in (self._observation or {}).items()}}
         if self.stop_layer is not None:
             state["stop"] = torch.from_numpy(self.stop_layer.stop.memory())
+        if self.filter_layer is not None:
+            state["gait_velocity"] = {k: torch.from_numpy(v) for k, v in self.filter_layer.gait_velocity.state().items()}
         return state
 
     def load_state_dict(self, state: dict) -> None:
         self._observation = {k: v.numpy().copy() for k, v in state["observation"].items()} or None
         if self.stop_layer is not None:
             self.stop_layer.stop.set_memory(state["stop"].numpy())
+        if self.filter_layer is not None:
+            self.filter_layer.gait_velocity.set_state({k: v.numpy() for k, v in state["gait_velocity"].items()})

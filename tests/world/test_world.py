@@ -393,10 +393,12 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--base", "plant"])
     with pytest.raises(ConfigError, match="--base apply to --engine fast only"):
         args.func(args)
-    # The fast world's safety filter keeps base_lag_s = 0 whatever the base (docs/control.md, session 12).
+    # The fast world's safety filter models the scenario's base, as the diagram's models the plant's.
     from conav_drake.control.safety_filter import SafetyFilterConfig
 
-    assert SafetyFilterConfig.for_scenario(scenario_config("circle_crossing", base="plant")).base_lag_s == 0.0
+    assert SafetyFilterConfig.for_scenario(scenario_config("circle_crossing", base="plant")).base_lag_s == \
+        BASE_VELOCITY_TIME_CONSTANT_S
+    assert SafetyFilterConfig.for_scenario(scenario_config("circle_crossing")).base_lag_s == 0.0
     # The Drake engine's base is the plant: a scenario with the fast world's base model is refused.
     from conav_drake.diagram import CoNavDiagramConfig, episode_world
 

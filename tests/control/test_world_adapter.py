@@ -1,0 +1,111 @@
+"""The safety layer's view of the fast world: the gait-velocity estimate the filter reads."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from conav_drake.config import ConfigError
+from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
+from conav_drake.control.world_adapter import (
+    EKF_TICK_GAIN,
+    FilterLayer,
+    GaitVelocityEstimate,
+    SafetyStack,
+    episode_batch,
+)
+from conav_drake.evaluate import run_episodes, summarize
+from conav_drake.perception.ekf import GaitEkf, GaitEkfConfig
+from conav_drake.world.config import scenario_config
+from conav_drake.world.world import CoNavWorld
+
+
+def _ekf_share_of_a_step(step_s: float, tick_s: float, period_s: float, config: GaitEkfConfig) -> float:
+    """The share of a gait-velocity step (0.9 -> 0.3 m/s at step_s after a scan, the hands
+    measured without noise every period_s) that the EKF's velocity shows tick_s after the step."""
+    ekf, before, after = GaitEkf(config), 0.9, 0.3
+    start = 3.0 + step_s  # 3 s at 0.9 m/s first: the estimate has settled
+
+    def position(t):
+        return before * t if t < start else before * start + after * (t - start)
+
+    for scan in range(int((start + tick_s) / period_s + 1e-9) + 1):
+        z = np.array([position(scan * period_s), 0.0])
+        if not ekf.initialised:
+            ekf.initialise(z, config.midpoint_std_m)
+        else:
+            ekf.predict(period_s)
+            ekf.update(z, config.midpoint_std_m)
+    return (before - ekf.velocity[0]) / (before - after)
+
+
+def test_the_default_gain_is_the_diagram_ekfs_response_one_tick_after_a_step():
+    from conav_drake.diagram import CoNavDiagramConfig
+
+    diagram = CoNavDiagramConfig()
+    config = GaitEkfConfig(acceleration_std_mps2=diagram.ekf_acceleration_std_mps2,
+                           midpoint_std_m=diagram.ekf_midpoint_std_m)
+    tick = scenario_config("circle_crossing").dt_s
+    shares = [_ekf_share_of_a_step(phase, tick, diagram.lidar_period_s, config)
+              for phase in np.linspace(0.0, diagram.lidar_period_s, 10, endpoint=False)]
+    assert 0.45 < min(shares) and max(shares) < 0.8  # where the step falls between scans matters
+    assert np.mean(shares) == pytest.approx(EKF_TICK_GAIN, abs=0.01)
+
+
+def test_the_estimate_lags_the_observation_and_restarts_with_each_episode():
+    estimate = GaitVelocityEstimate(0.5)
+    np.testing.assert_array_equal(estimate(np.array([[1.0, 0.0], [0.0, 2.0]]), np.array([0, 1])),
+                                  [[1.0, 0.0], [0.0, 2.0]])  # the first observation as it is
+    # An observation that reverses within a tick: the estimate moves half way.
+    np.testing.assert_allclose(estimate(np.array([[-1.0, 0.0], [0.0, 0.0]]), np.array([0, 2])),
+                               [[0.0, 0.0], [0.0, 0.0]])  # row 1 is a new episode: its observation
+    np.testing.assert_allclose(estimate.state()["velocity"], [[0.0, 0.0], [0.0, 0.0]])
+    raw = GaitVelocityEstimate(1.0)
+    for observed in ([[0.3, 0.1]], [[-0.7, 0.2]]):
+        np.testing.assert_array_equal(raw(np.array(observed), np.array([4])), observed)
+    restored = GaitVelocityEstimate(0.5)
+    restored.set_state(estimate.state())
+    for tracker in (estimate, restored):
+        np.testing.assert_allclose(tracker(np.array([[1.0, 1.0], [1.0, 1.0]]), np.array([0, 2])), [[0.5, 0.5]] * 2)
+    for gain in (0.0, 1.5):
+        with pytest.raises(ConfigError, match=r"gait_velocity_gain: must be in \[1e-06, 1.0\]"):
+            GaitVelocityEstimate(gain)
+
+
+def test_the_filter_layer_reads_the_estimate_not_the_observation():
+    scenario = scenario_config("circle_crossing", humans=5)
+    world = CoNavWorld(scenario, 3, seed=4)
+    observation = world.reset()
+    config = SafetyFilterConfig.for_scenario(scenario)
+    layer = FilterLayer(world, config, gait_velocity_gain=0.4)
+    actions = np.tile([0.9, 0.0], (3, 1))
+    layer(observation, actions)
+    first = np.array(observation["patient_velocity"], dtype=float)
+    flipped = dict(observation, patient_velocity=-first - 0.5)
+    expected = first + 0.4 * (flipped["patient_velocity"] - first)
+    reference = SafetyFilter(config, batch_size=3)
+    reference.filter_batch(episode_batch(world, observation), actions)  # the same warm start
+    want = reference.filter_batch(episode_batch(world, flipped, patient_velocity=expected), actions)
+    np.testing.assert_array_equal(layer(flipped, actions), np.stack([result.u for result in want]))
+    np.testing.assert_allclose(layer.gait_velocity.velocity, expected)
+
+
+def test_with_the_plants_base_and_its_lag_rows_the_filter_keeps_v1_deploy_moving():
+    # Session 12: reading the raw observed gait velocity, this layer timed out in 66 % of these
+    # episodes (a two-tick limit cycle with the coupled patient, docs/control.md session 13).
+    from conav_drake.policy.checkpoint import load_policy
+    from conav_drake.policy.runner import LearnedPolicy, scenario_for_policy
+    from conav_drake.policy.shipped import shipped_checkpoint
+
+    path = shipped_checkpoint("v1_deploy")
+    scenario = scenario_for_policy(scenario_config("circle_crossing", humans=5, crowd_reacts=True, base="plant"),
+                                   str(path))
+    config = SafetyFilterConfig.for_scenario(scenario)
+    assert config.base_lag_s == scenario.robot.velocity_time_constant_s > 0.0
+    world = CoNavWorld(scenario, 32, seed=500)
+    network, _ = load_policy(path)
+    stack = SafetyStack(LearnedPolicy(network, world.num_envs, scenario.humans), FilterLayer(world, config))
+    metrics = summarize(run_episodes(world, stack, 64))["metrics"]
+    assert metrics["success"] >= 0.8 and metrics["contact_loss"] <= 0.05, metrics
+    assert dataclasses.replace(config, base_lag_s=0.0) == SafetyFilterConfig.for_scenario(
+        scenario_for_policy(scenario_config("circle_crossing", humans=5, crowd_reacts=True), str(path)))
