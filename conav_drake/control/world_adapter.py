@@ -21,6 +21,7 @@ from typing import Literal
 
 import numpy as np
 
+from conav_drake.config import check_range
 from conav_drake.control.mpc import MpcConfig, MpcController
 from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
 from conav_drake.control.safety_stop import (
@@ -29,7 +30,6 @@ from conav_drake.control.safety_stop import (
     growth_rates,
     stop_before_contact_loss,
 )
-from conav_drake.config import check_range
 from conav_drake.control.state import CoNavBatch, CoNavState
 from conav_drake.platform import HANDLE_IN_BASE, LIDAR_RANGE_MAX_M
 
