@@ -382,6 +382,7 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     default = json.loads(_evaluate(tmp_path, "default", *argv))
     plant = json.loads(_evaluate(tmp_path, "plant", *argv, "--base", "plant"))
     assert plant["metrics"]["path_length_m"] != default["metrics"]["path_length_m"]
+    assert (plant["base"], default["base"]) == ("plant", "instant")
     assert json.loads(_evaluate(tmp_path, "instant", *argv, "--base", "instant")) == default
     with pytest.raises(SystemExit):
         _evaluate(tmp_path, "bad", *argv, "--base", "tank")
