@@ -122,8 +122,6 @@ def run(args: argparse.Namespace) -> int:
                 policy = behind_safety_layer(policy, world, scenario)
             records = run_episodes(world, policy, args.episodes, progress=True)
             batch = world.num_envs
-        from conav_drake.world.config import BASE_MODELS
-
         base = (scenario.robot.velocity_time_constant_s, scenario.robot.max_acceleration_mps2)
         extra = {"safety_layer": args.safety_layer, "starts": args.starts,
                  "base": next((name for name, fields in BASE_MODELS.items() if fields == base), "custom")}

@@ -157,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
         ),
         "model": args.model,
         "scenario": to_dict(scenario),
-        "safety_layer": {"filter": bool(args.filter), "stop": bool(args.stop)},
+        "safety_layer": {"filter": bool(args.filter), "stop": bool(args.stop),
+                         **(env.filter_layer.settings() if args.filter else {})},
         "machine": f"{_cpu_model()} ({host.machine()}), torch threads {args.threads}",
     }
     if args.init is not None:

@@ -238,12 +238,18 @@ class SafetyFilterConfig:
     @classmethod
     def for_scenario(cls, scenario) -> SafetyFilterConfig:
         """The defaults with a scenario's control tick, speed limit and base time constant
-        (duck-typed ScenarioConfig; `base_lag_s` 0 for the instant base), and its obstacle margin
+        (duck-typed ScenarioConfig; `base_lag_s` 0 when the base has no time constant, e.g. the
+        instant base; its acceleration limit is not modelled), and its obstacle margin
         beyond the distance the reward counts as a static collision (Eq. 6's d_o < 0.3 m ends an
         episode, so a filter that let the base within 0.05 m of furniture would allow it)."""
         margin = scenario.reward.static_distance_m + cls.obstacle_margin_m
+        # base_lag_s is the base's time constant tau (the rows derive the handle's lag from it).
+        tau = scenario.robot.velocity_time_constant_s
+        if tau > scenario.dt_s / 2:
+            raise ConfigError(f"robot.velocity_time_constant_s: the safety filter models a base lag of at most "
+                              f"half a tick ({scenario.dt_s / 2:g} s), got {tau:g}")
         return cls(dt_s=scenario.dt_s, max_speed_mps=scenario.robot.max_speed_mps, obstacle_margin_m=margin,
-                   base_lag_s=scenario.robot.velocity_time_constant_s)
+                   base_lag_s=tau)
 
     def __post_init__(self) -> None:
         check_positive("dt_s", self.dt_s)

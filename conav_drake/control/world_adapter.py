@@ -21,7 +21,7 @@ from typing import Literal
 
 import numpy as np
 
-from conav_drake.config import check_range
+from conav_drake.config import ConfigError, check_range
 from conav_drake.control.mpc import MpcConfig, MpcController
 from conav_drake.control.safety_filter import SafetyFilter, SafetyFilterConfig
 from conav_drake.control.safety_stop import (
@@ -128,19 +128,30 @@ class GaitVelocityEstimate:
         if self.velocity is None or self.velocity.shape != observed.shape:
             self.velocity, self.episode_id = observed.copy(), np.array(episode_id)
             return self.velocity.copy()
+        # A row restarts when its episode id changes, or after restart() (ids repeat after a seeded reset).
         fresh = np.asarray(episode_id) != self.episode_id
         self.velocity = np.where(fresh[:, None], observed, self.velocity + self.gain * (observed - self.velocity))
         self.episode_id = np.array(episode_id)
         return self.velocity.copy()
 
-    def state(self) -> dict[str, np.ndarray]:
+    def restart(self, rows: np.ndarray | None = None) -> None:
+        """Forgets the estimate of `rows` (a boolean mask; None: all of them)."""
+        if self.velocity is None:
+            return
+        if rows is None:
+            self.velocity = self.episode_id = None
+        else:
+            self.episode_id = np.where(np.asarray(rows, dtype=bool), -1, self.episode_id)
+
+    def memory(self) -> dict[str, np.ndarray]:
+        """The estimate and its episode ids (empty before the first observation)."""
         if self.velocity is None:
             return {}
         return {"velocity": self.velocity.copy(), "episode_id": self.episode_id.copy()}
 
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        self.velocity = np.array(state["velocity"]) if state else None
-        self.episode_id = np.array(state["episode_id"]) if state else None
+    def set_memory(self, memory: dict[str, np.ndarray]) -> None:
+        self.velocity = np.array(memory["velocity"]) if memory else None
+        self.episode_id = np.array(memory["episode_id"]) if memory else None
 
 
 class FilterLayer:
@@ -168,6 +179,15 @@ class FilterLayer:
             if result.outcome != "pass":
                 self.solve_times_s.append(result.solve_time_s)
         return np.stack([result.u for result in results])
+
+    def reset(self, done: np.ndarray) -> None:
+        """Restarts the gait-velocity estimate of the finished episodes (their next observation is
+        taken as it is), whatever episode ids the world gives next."""
+        self.gait_velocity.restart(done)
+
+    def settings(self) -> dict:
+        """What this layer does beyond the filter's defaults, for a training run's record."""
+        return {"gait_velocity_gain": self.gait_velocity.gain, "base_lag_s": self.safety_filter.config.base_lag_s}
 
     def stats(self) -> dict:
         return {
@@ -258,6 +278,8 @@ class SafetyStack:
 
     def reset(self, done: np.ndarray) -> None:
         self.policy.reset(done)
+        if self.filter_layer is not None:
+            self.filter_layer.reset(done)
         if self.stop_layer is not None:
             self.stop_layer.reset(done)
 
@@ -300,8 +322,11 @@ class SafetyLayerEnv:
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         observation, info = self.env.reset(seed=seed, options=options)
         self._observation = observation
+        everything = np.ones(self.num_envs, dtype=bool)
+        if self.filter_layer is not None:
+            self.filter_layer.reset(everything)
         if self.stop_layer is not None:
-            self.stop_layer.reset(np.ones(self.num_envs, dtype=bool))
+            self.stop_layer.reset(everything)
         return observation, info
 
     def step(self, actions):
@@ -327,7 +352,7 @@ class SafetyLayerEnv:
         if self.stop_layer is not None:
             state["stop"] = torch.from_numpy(self.stop_layer.stop.memory())
         if self.filter_layer is not None:
-            state["gait_velocity"] = {k: torch.from_numpy(v) for k, v in self.filter_layer.gait_velocity.state().items()}
+            state["gait_velocity"] = {k: torch.from_numpy(v) for k, v in self.filter_layer.gait_velocity.memory().items()}
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -335,4 +360,8 @@ class SafetyLayerEnv:
         if self.stop_layer is not None:
             self.stop_layer.stop.set_memory(state["stop"].numpy())
         if self.filter_layer is not None:
-            self.filter_layer.gait_velocity.set_state({k: v.numpy() for k, v in state["gait_velocity"].items()})
+            if "gait_velocity" not in state:
+                raise ConfigError("--resume: this trainer state was saved before the filter read the gait velocity "
+                                  "through GaitVelocityEstimate (session 13), so its run read the raw observation; "
+                                  "start a new run")
+            self.filter_layer.gait_velocity.set_memory({k: v.numpy() for k, v in state["gait_velocity"].items()})

@@ -135,15 +135,19 @@ def warm_start(network: CoNavNetwork, path: str | Path) -> dict:
         if weights.shape == target.shape and (layouts is None or layouts[0] == layouts[1]):
             report["copied"].append(name)
             merged[name] = weights
-        elif layouts is not None and _is_prefix(*layouts) and weights.shape[0] == target.shape[0]:
+        elif layouts is not None and _is_prefix(*layouts) and weights.shape[0] == target.shape[0] \
+                and weights.shape[1] < target.shape[1]:
             report["widened"].append(name)
             merged[name] = torch.cat([weights, weights.new_zeros(target.shape[0], target.shape[1] - weights.shape[1])], dim=1)
         else:
             found = f"inputs {list(layouts[0])}, " if layouts else ""
             wanted = f"inputs {list(layouts[1])}, " if layouts else ""
+            ours_config, theirs_config = to_dict(network.config), to_dict(source.config)
+            differing = {k: (theirs_config[k], v) for k, v in ours_config.items() if theirs_config.get(k) != v}
             raise CheckpointError(f"{path}: parameter {name} ({found}shape {tuple(weights.shape)}) does not fit "
                                   f"the {network.config.variant} network's ({wanted}shape {tuple(target.shape)}); "
-                                  f"only {sorted(_GROWABLE_INPUTS)} may differ, by inputs appended at the end")
+                                  f"only {sorted(_GROWABLE_INPUTS)} may differ, by inputs appended at the end. "
+                                  f"Network settings (checkpoint, this network): {differing}")
     network.load_state_dict(merged, strict=True)
     report["training"] = metadata.get("training", {})
     return report

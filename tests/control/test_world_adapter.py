@@ -59,14 +59,19 @@ def test_the_estimate_lags_the_observation_and_restarts_with_each_episode():
     # An observation that reverses within a tick: the estimate moves half way.
     np.testing.assert_allclose(estimate(np.array([[-1.0, 0.0], [0.0, 0.0]]), np.array([0, 2])),
                                [[0.0, 0.0], [0.0, 0.0]])  # row 1 is a new episode: its observation
-    np.testing.assert_allclose(estimate.state()["velocity"], [[0.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_allclose(estimate.memory()["velocity"], [[0.0, 0.0], [0.0, 0.0]])
     raw = GaitVelocityEstimate(1.0)
     for observed in ([[0.3, 0.1]], [[-0.7, 0.2]]):
         np.testing.assert_array_equal(raw(np.array(observed), np.array([4])), observed)
     restored = GaitVelocityEstimate(0.5)
-    restored.set_state(estimate.state())
+    restored.set_memory(estimate.memory())
     for tracker in (estimate, restored):
         np.testing.assert_allclose(tracker(np.array([[1.0, 1.0], [1.0, 1.0]]), np.array([0, 2])), [[0.5, 0.5]] * 2)
+    # Episode ids repeat after a seeded reset: restart() makes the rows take their next observation.
+    estimate.restart(np.array([True, False]))
+    np.testing.assert_allclose(estimate(np.array([[3.0, 3.0], [3.0, 3.0]]), np.array([0, 2])), [[3.0, 3.0], [1.75, 1.75]])
+    estimate.restart()
+    assert estimate.memory() == {}
     for gain in (0.0, 1.5):
         with pytest.raises(ConfigError, match=r"gait_velocity_gain: must be in \[1e-06, 1.0\]"):
             GaitVelocityEstimate(gain)
@@ -109,3 +114,28 @@ def test_with_the_plants_base_and_its_lag_rows_the_filter_keeps_v1_deploy_moving
     assert metrics["success"] >= 0.8 and metrics["contact_loss"] <= 0.05, metrics
     assert dataclasses.replace(config, base_lag_s=0.0) == SafetyFilterConfig.for_scenario(
         scenario_for_policy(scenario_config("circle_crossing", humans=5, crowd_reacts=True), str(path)))
+
+
+def test_a_safety_layer_env_reset_with_the_same_seed_repeats_its_commands():
+    from conav_drake.control.world_adapter import SafetyLayerEnv
+    from conav_drake.world.envs import CoNavVectorEnv
+
+    scenario = scenario_config("circle_crossing", humans=3)
+    env = SafetyLayerEnv(CoNavVectorEnv(scenario, 4, seed=5), SafetyFilterConfig.for_scenario(scenario))
+    runs = []
+    for _ in range(2):
+        env.reset(seed=5)
+        runs.append([env.step(np.tile([0.8, 0.3], (4, 1)))[4]["safe_action"] for _ in range(6)])
+    np.testing.assert_array_equal(runs[0], runs[1])
+    state = env.state_dict()
+    del state["gait_velocity"]  # as saved before the estimate existed
+    with pytest.raises(ConfigError, match="saved before the filter read the gait velocity through GaitVelocityEstimate"):
+        env.load_state_dict(state)
+
+
+def test_a_base_slower_than_the_filter_models_is_refused_by_name(tmp_path):
+    slow = tmp_path / "slow.yaml"
+    slow.write_text("kind: circle_crossing\nrobot: {velocity_time_constant_s: 0.2}\n")
+    with pytest.raises(ConfigError, match=r"robot.velocity_time_constant_s: the safety filter models a base lag "
+                                          r"of at most half a tick \(0.125 s\), got 0.2"):
+        SafetyFilterConfig.for_scenario(scenario_config(str(slow)))

@@ -163,7 +163,7 @@ def test_warm_start_refuses_what_does_not_fit(tmp_path):
     with pytest.raises(CheckpointError, match=r"node.weight_ih \(inputs \['attention', 'robot_node', 'patient'\]"):
         warm_start(CoNavNetwork(NetworkConfig(variant="v2")), path)
     _, path = _saved(tmp_path, "small", variant="v1", edge_rnn_size=64)
-    with pytest.raises(CheckpointError, match="spatial_edge.rnn.weight_ih"):
+    with pytest.raises(CheckpointError, match=r"spatial_edge.rnn.weight_ih.*'edge_rnn_size': \(64, 192\)"):
         warm_start(CoNavNetwork(NetworkConfig(variant="v1")), path)
     (tmp_path / "junk.safetensors").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="not a readable safetensors file"):
