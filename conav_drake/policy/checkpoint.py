@@ -153,4 +153,4 @@ def warm_start(network: CoNavNetwork, path: str | Path) -> dict:
     return report
 
 
-__all__ = ["CheckpointError", "save_policy", "load_policy", "load_weights_into", "read_metadata", "warm_start"]
+__all__ = ["CheckpointError", "load_policy", "load_weights_into", "read_metadata", "save_policy", "warm_start"]
