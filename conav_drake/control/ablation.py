@@ -40,7 +40,7 @@ from conav_drake.config import ConfigError, check_range, to_dict
 from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
-from conav_drake.control.world_adapter import EKF_TICK_GAIN
+from conav_drake.control.world_adapter import EKF_POSITION_AGE_S, EKF_TICK_GAIN
 from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 from conav_drake.world.config import RewardConfig
 
@@ -73,6 +73,9 @@ class AblationConfig:
     # The filter's gait velocity: the observation's through a first-order lag of this gain per tick
     # (world_adapter.GaitVelocityEstimate; the default is the diagram EKF's, 1 the raw observation).
     gait_velocity_gain: float = EKF_TICK_GAIN
+    # The filter reads the hands where they were this long ago (the diagram's EKF estimate is held at
+    # its last scan; world_adapter.EKF_POSITION_AGE_S); 0: where they are.
+    patient_position_age_s: float = EKF_POSITION_AGE_S
     # Overrides every scenario's crowd.react_to_robot (None: the scenario's own, DS-RNN's False).
     crowd_reacts: bool | None = None
     filter_variants: dict[str, SafetyFilterConfig] = dataclasses.field(
@@ -110,6 +113,7 @@ class AblationConfig:
         check_range("batch", self.batch, 1, 4096)
         check_range("workers", self.workers, 1, 256)
         check_range("gait_velocity_gain", self.gait_velocity_gain, 1e-6, 1.0)
+        check_range("patient_position_age_s", self.patient_position_age_s, 0.0, 0.25)
 
         for name, path in self.checkpoints.items():
             if name not in LEARNED:
@@ -202,7 +206,7 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     filter_layer = None
     if cell.filter != "off":
         filter_layer = FilterLayer(world, config.filter_variants[cell.filter], config.human_source,
-                                   config.gait_velocity_gain)
+                                   config.gait_velocity_gain, config.patient_position_age_s)
     stop_layer = StopLayer(world, config.stop) if cell.stop == "on" else None
     records = run_episodes(world, SafetyStack(policy, filter_layer, stop_layer), cell.episodes)
     summary = summarize(records)

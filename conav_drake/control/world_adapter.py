@@ -8,9 +8,10 @@ world package is imported):
   track them; "belief" gives the policy's own DS-RNN belief (`world.last_seen`: the 70-degree
   field of view, humans out of view extrapolated at their last seen velocity);
 - static obstacles: the world's obstacle edges as segments (the map);
-- patient: the hands' position from the world (the fast world has no position estimator; the
-  Drake diagram's EKF supplies it there) and the observation's noisy gait velocity, which the
-  filter reads through `GaitVelocityEstimate`, a first-order stand-in for the EKF's lag.
+- patient: the hands' position from the world, where they were `EKF_POSITION_AGE_S` ago (the
+  Drake diagram's filter reads the EKF's estimate held at its last scan), and the observation's
+  noisy gait velocity, which the filter reads through `GaitVelocityEstimate`, a first-order
+  stand-in for the EKF's lag.
 """
 
 from __future__ import annotations
@@ -48,9 +49,11 @@ def _crowd(world, human_source: HumanSource, sensing_range_m: float):
 
 
 def episode_batch(world, observation, human_source: HumanSource = "truth",
-                  sensing_range_m: float = LIDAR_RANGE_MAX_M, patient_velocity: np.ndarray | None = None) -> CoNavBatch:
+                  sensing_range_m: float = LIDAR_RANGE_MAX_M, patient_velocity: np.ndarray | None = None,
+                  patient_position: np.ndarray | None = None) -> CoNavBatch:
     """All episodes of `world` as one CoNavBatch (see the module docstring for what it holds);
-    `patient_velocity` replaces the observation's gait velocity when given."""
+    `patient_velocity` and `patient_position` replace the observation's gait velocity and the
+    world's hands position when given."""
     positions, velocities, mask = _crowd(world, human_source, sensing_range_m)
     edges = world.edges
     return CoNavBatch.from_arrays(
@@ -63,7 +66,7 @@ def episode_batch(world, observation, human_source: HumanSource = "truth",
         human_mask=mask,
         obstacle_segments=np.stack([edges.start, edges.end], axis=2),
         segment_mask=edges.mask,
-        patient_position=world.patient_position,
+        patient_position=world.patient_position if patient_position is None else patient_position,
         patient_velocity=np.asarray(observation["patient_velocity"] if patient_velocity is None else patient_velocity,
                                     dtype=float),
         handle_in_base=np.asarray(HANDLE_IN_BASE[:2]),
@@ -103,6 +106,11 @@ def episode_states(world, observation, human_source: HumanSource = "truth",
 # taken up 51-75 % of a step in the gait velocity one 0.25 s tick after it, depending on where the
 # step falls between scans: 64 % on average (tests/control/test_world_adapter.py measures it).
 EKF_TICK_GAIN = 0.64
+# The diagram's control tick reads the EKF's estimate held at its last scan, 0.048 or 0.098 s old
+# (docs/diagram.md, "Held at the scan"): 0.073 s on average. Where the fast world's filter read the
+# true hands instead, V2 in the ward succeeded 10 points more often than in the diagram behind
+# the same layer; with the hands this much back, 1 point (docs/diagram.md, session 13).
+EKF_POSITION_AGE_S = 0.073
 
 
 class GaitVelocityEstimate:
@@ -156,12 +164,15 @@ class GaitVelocityEstimate:
 
 class FilterLayer:
     """The batched SafetyFilter over the world's episodes (one warm-started OSQP pair each), reading
-    the gait velocity through `GaitVelocityEstimate(gait_velocity_gain)`."""
+    the gait velocity through `GaitVelocityEstimate(gait_velocity_gain)` and the hands where they
+    were `patient_position_age_s` ago (0: where they are)."""
 
     def __init__(self, world, config: SafetyFilterConfig, human_source: HumanSource = "truth",
-                 gait_velocity_gain: float = EKF_TICK_GAIN):
+                 gait_velocity_gain: float = EKF_TICK_GAIN, patient_position_age_s: float = EKF_POSITION_AGE_S):
         self.world, self.human_source = world, human_source
         self.gait_velocity = GaitVelocityEstimate(gait_velocity_gain)
+        check_range("patient_position_age_s", patient_position_age_s, 0.0, world.config.dt_s)
+        self.patient_position_age_s = patient_position_age_s
         self.safety_filter = SafetyFilter(config, batch_size=world.num_envs)
         self.calls = 0
         self.interventions = 0
@@ -170,7 +181,9 @@ class FilterLayer:
 
     def __call__(self, observation, actions: np.ndarray) -> np.ndarray:
         gait = self.gait_velocity(observation["patient_velocity"], self.world.episode_id)
-        batch = episode_batch(self.world, observation, self.human_source, patient_velocity=gait)
+        # The hands moved at the world's last-step velocity since then (the age is under a step).
+        hands = self.world.patient_position - self.patient_position_age_s * self.world.patient_velocity
+        batch = episode_batch(self.world, observation, self.human_source, patient_velocity=gait, patient_position=hands)
         results = self.safety_filter.filter_batch(batch, actions)
         for result in results:
             self.calls += 1
@@ -187,7 +200,8 @@ class FilterLayer:
 
     def settings(self) -> dict:
         """What this layer does beyond the filter's defaults, for a training run's record."""
-        return {"gait_velocity_gain": self.gait_velocity.gain, "base_lag_s": self.safety_filter.config.base_lag_s}
+        return {"gait_velocity_gain": self.gait_velocity.gain, "patient_position_age_s": self.patient_position_age_s,
+                "base_lag_s": self.safety_filter.config.base_lag_s}
 
     def stats(self) -> dict:
         return {

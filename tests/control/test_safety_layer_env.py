@@ -8,7 +8,7 @@ import pytest
 from conav_drake.cli import main
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import stop_before_contact_loss
-from conav_drake.control.world_adapter import EKF_TICK_GAIN, SafetyLayerEnv
+from conav_drake.control.world_adapter import EKF_POSITION_AGE_S, EKF_TICK_GAIN, SafetyLayerEnv
 from conav_drake.world.config import scenario_config
 from conav_drake.world.envs import CoNavVectorEnv
 
@@ -59,4 +59,4 @@ def test_train_cli_with_filter_and_stop_records_them(tmp_path):
     assert json.dumps(command)
     # What the filter does beyond its defaults is part of the run's settings, so --resume checks it.
     assert training["safety_layer"] == {"filter": True, "stop": True, "gait_velocity_gain": EKF_TICK_GAIN,
-                                        "base_lag_s": 0.0}
+                                        "patient_position_age_s": EKF_POSITION_AGE_S, "base_lag_s": 0.0}

@@ -77,22 +77,30 @@ def test_the_estimate_lags_the_observation_and_restarts_with_each_episode():
             GaitVelocityEstimate(gain)
 
 
-def test_the_filter_layer_reads_the_estimate_not_the_observation():
+def test_the_filter_layer_reads_the_estimate_and_the_hands_as_the_ekf_held_them():
     scenario = scenario_config("circle_crossing", humans=5)
     world = CoNavWorld(scenario, 3, seed=4)
-    observation = world.reset()
-    config = SafetyFilterConfig.for_scenario(scenario)
-    layer = FilterLayer(world, config, gait_velocity_gain=0.4)
+    world.reset()
     actions = np.tile([0.9, 0.0], (3, 1))
+    for _ in range(2):  # the coupled patient follows a tick late: walking after the second step
+        observation, *_ = world.step(actions)
+    assert np.all(np.linalg.norm(world.patient_velocity, axis=1) > 0.1)
+    config = SafetyFilterConfig.for_scenario(scenario)
+    layer = FilterLayer(world, config, gait_velocity_gain=0.4, patient_position_age_s=0.05)
     layer(observation, actions)
     first = np.array(observation["patient_velocity"], dtype=float)
     flipped = dict(observation, patient_velocity=-first - 0.5)
     expected = first + 0.4 * (flipped["patient_velocity"] - first)
+    held = world.patient_position - 0.05 * world.patient_velocity
     reference = SafetyFilter(config, batch_size=3)
-    reference.filter_batch(episode_batch(world, observation), actions)  # the same warm start
-    want = reference.filter_batch(episode_batch(world, flipped, patient_velocity=expected), actions)
+    reference.filter_batch(episode_batch(world, observation, patient_velocity=first, patient_position=held),
+                           actions)  # the same warm start
+    want = reference.filter_batch(episode_batch(world, flipped, patient_velocity=expected, patient_position=held),
+                                  actions)
     np.testing.assert_array_equal(layer(flipped, actions), np.stack([result.u for result in want]))
     np.testing.assert_allclose(layer.gait_velocity.velocity, expected)
+    with pytest.raises(ConfigError, match=r"patient_position_age_s: must be in \[0.0, 0.25\]"):
+        FilterLayer(world, config, patient_position_age_s=0.3)
 
 
 def test_with_the_plants_base_and_its_lag_rows_the_filter_keeps_v1_deploy_moving():
