@@ -1,5 +1,6 @@
 import pytest
 import torch
+from test_network import BATCH, HUMANS, make_obs
 
 from conav_drake.policy.checkpoint import (
     CheckpointError,
@@ -108,21 +109,6 @@ def _saved(tmp_path, name, **config):
     return network, path
 
 
-def _observation(lidar_beams=91, with_offset=False):
-    generator = torch.Generator().manual_seed(3)
-    obs = {
-        "spatial_edges": torch.randn(4, 5, 2, generator=generator),
-        "visible_mask": torch.rand(4, 5, generator=generator) > 0.3,
-        "robot_node": torch.randn(4, 9, generator=generator),
-        "robot_temporal_edge": torch.randn(4, 4, generator=generator),
-        "patient_velocity": torch.randn(4, 2, generator=generator),
-        "lidar": torch.rand(4, lidar_beams, generator=generator) * 5,
-    }
-    if with_offset:
-        obs["patient_offset"] = torch.randn(4, 2, generator=generator)
-    return obs
-
-
 def test_warm_start_gives_new_inputs_zero_weights_and_keeps_the_function(tmp_path):
     source, path = _saved(tmp_path, "v1", variant="v1")
     torch.manual_seed(2)
@@ -138,11 +124,12 @@ def test_warm_start_gives_new_inputs_zero_weights_and_keeps_the_function(tmp_pat
     for name in report["new"]:
         torch.testing.assert_close(state[name], fresh[name], msg=name)
     # The offset and the patient block start out ignored: the warm network acts as its source.
-    with_offset, plain = _observation(with_offset=True), _observation()
-    hidden = network.initial_hidden(4, 5)
-    torch.testing.assert_close(network(with_offset, hidden).mean, source(plain, source.initial_hidden(4, 5)).mean)
+    plain = make_obs(torch.Generator().manual_seed(3))
+    with_offset = dict(plain, patient_offset=torch.randn(BATCH, 2, generator=torch.Generator().manual_seed(4)))
+    hidden = network.initial_hidden(BATCH, HUMANS)
+    torch.testing.assert_close(network(with_offset, hidden).mean, source(plain, source.initial_hidden(BATCH, HUMANS)).mean)
     with_offset["patient_offset"] += 0.3
-    torch.testing.assert_close(network(with_offset, hidden).mean, source(plain, source.initial_hidden(4, 5)).mean)
+    torch.testing.assert_close(network(with_offset, hidden).mean, source(plain, source.initial_hidden(BATCH, HUMANS)).mean)
 
 
 def test_warm_start_v2_from_v1_adds_the_lidar_edge(tmp_path):
