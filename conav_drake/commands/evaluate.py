@@ -122,9 +122,7 @@ def run(args: argparse.Namespace) -> int:
                 policy = behind_safety_layer(policy, world, scenario)
             records = run_episodes(world, policy, args.episodes, progress=True)
             batch = world.num_envs
-        base = (scenario.robot.velocity_time_constant_s, scenario.robot.max_acceleration_mps2)
-        extra = {"safety_layer": args.safety_layer, "starts": args.starts,
-                 "base": next((name for name, fields in BASE_MODELS.items() if fields == base), "custom")}
+        extra = {"safety_layer": args.safety_layer, "starts": args.starts, "base": scenario.robot.base_model}
     summary = summarize(records)
     summary.update(extra)
     # Episode by episode, for paired comparisons of two runs (Drake: seeds seed, seed + 1, ...).

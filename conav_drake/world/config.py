@@ -60,6 +60,12 @@ class RobotConfig:
         """Whether the base moves at its command over the whole step (no lag, no acceleration limit)."""
         return self.velocity_time_constant_s == 0.0 and self.max_acceleration_mps2 is None
 
+    @property
+    def base_model(self) -> str:
+        """The BASE_MODELS name of this base ("instant", "plant"), or "custom"."""
+        fields = (self.velocity_time_constant_s, self.max_acceleration_mps2)
+        return next((name for name, model in BASE_MODELS.items() if model == fields), "custom")
+
     def __post_init__(self) -> None:
         check_range("radius_m", self.radius_m, 0.05, 2.0)
         check_range("velocity_time_constant_s", self.velocity_time_constant_s, 0.0, 1.0)

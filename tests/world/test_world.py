@@ -14,7 +14,7 @@ from conav_drake.platform import (
     FRONT_LIDAR_XY_YAW,
     HANDLE_IN_BASE,
 )
-from conav_drake.world.config import SCENARIO_DIR, ScenarioConfig, scenario_config
+from conav_drake.world.config import SCENARIO_DIR, RobotConfig, ScenarioConfig, scenario_config
 from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
 from conav_drake.world.policies import make_policy
 from conav_drake.world.world import CoNavWorld, base_lag_s, base_response, command_for_displacement
@@ -383,6 +383,7 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     plant = json.loads(_evaluate(tmp_path, "plant", *argv, "--base", "plant"))
     assert plant["metrics"]["path_length_m"] != default["metrics"]["path_length_m"]
     assert (plant["base"], default["base"]) == ("plant", "instant")
+    assert RobotConfig(velocity_time_constant_s=0.05).base_model == "custom"
     assert json.loads(_evaluate(tmp_path, "instant", *argv, "--base", "instant")) == default
     with pytest.raises(SystemExit):
         _evaluate(tmp_path, "bad", *argv, "--base", "tank")
