@@ -106,22 +106,18 @@ def test_the_filter_layer_reads_the_estimate_and_the_hands_as_the_ekf_held_them(
 def test_with_the_plants_base_and_its_lag_rows_the_filter_keeps_v1_deploy_moving():
     # Session 12: reading the raw observed gait velocity, this layer timed out in 66 % of these
     # episodes (a two-tick limit cycle with the coupled patient, docs/control.md session 13).
-    from conav_drake.policy.checkpoint import load_policy
-    from conav_drake.policy.runner import LearnedPolicy, scenario_for_policy
-    from conav_drake.policy.shipped import shipped_checkpoint
+    from conav_drake.policy.runner import load_any_policy, scenario_for_policy
 
-    path = shipped_checkpoint("v1_deploy")
     scenario = scenario_for_policy(scenario_config("circle_crossing", humans=5, crowd_reacts=True, base="plant"),
-                                   str(path))
+                                   "v1_deploy")
     config = SafetyFilterConfig.for_scenario(scenario)
     assert config.base_lag_s == scenario.robot.velocity_time_constant_s > 0.0
     world = CoNavWorld(scenario, 32, seed=500)
-    network, _ = load_policy(path)
-    stack = SafetyStack(LearnedPolicy(network, world.num_envs, scenario.humans), FilterLayer(world, config))
+    stack = SafetyStack(load_any_policy("v1_deploy", world), FilterLayer(world, config))
     metrics = summarize(run_episodes(world, stack, 64))["metrics"]
     assert metrics["success"] >= 0.8 and metrics["contact_loss"] <= 0.05, metrics
     assert dataclasses.replace(config, base_lag_s=0.0) == SafetyFilterConfig.for_scenario(
-        scenario_for_policy(scenario_config("circle_crossing", humans=5, crowd_reacts=True), str(path)))
+        scenario_for_policy(scenario_config("circle_crossing", humans=5, crowd_reacts=True), "v1_deploy"))
 
 
 def test_a_safety_layer_env_reset_with_the_same_seed_repeats_its_commands():
