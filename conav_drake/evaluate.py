@@ -3,6 +3,13 @@
 Episodes are counted in the order they start (episode ids), never in the order they finish, so a
 batch does not over-represent short episodes (collisions) when it stops at K. Rates come with
 Wilson 95% intervals, navigation time (over successes, as the paper) with a Student-t interval.
+
+Two countings of success. Ours (`success`): the goal reached with no collision, no timeout and
+contact kept throughout; the outcome rates are exclusive and sum to one. The paper's
+(`success_paper_counting`): the goal reached with no collision or timeout, whether or not contact
+was lost on the way (its Table 1 reports contact loss beside success, and its V1 row at 5 humans
+sums to 118 %). The paper's counting is only measurable in episodes that go on after a contact
+loss (`RewardConfig.contact_loss_ends_episode` false); it is NaN when some episode ended at one.
 """
 
 from __future__ import annotations
@@ -11,7 +18,7 @@ import math
 
 import numpy as np
 
-from conav_drake.world.reward import OUTCOME_NAMES, RUNNING
+from conav_drake.world.reward import CONTACT_LOSS, OUTCOME_NAMES, RUNNING, SUCCESS
 
 RATE_KEYS = ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
 EPISODE_KEYS = ("nav_time_s", "path_length_m", "min_human_distance_m", "intimate_share", "mean_jerk_mps3")
@@ -19,10 +26,12 @@ EPISODE_KEYS = ("nav_time_s", "path_length_m", "min_human_distance_m", "intimate
 
 def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int | None = None) -> dict[str, np.ndarray]:
     """Runs `episodes` episodes (the first K to start after a reset of `world`, re-seeded with
-    `seed` when given, as the Drake engine's `episode_world` does); per-episode arrays."""
+    `seed` when given, as the Drake engine's `episode_world` does); per-episode arrays: the
+    world's outcome, EPISODE_KEYS and `contact_lost` (1 where the episode lost contact at some
+    step, also when it went on)."""
     from tqdm import tqdm
 
-    records = {key: np.full(episodes, np.nan) for key in EPISODE_KEYS}
+    records = {key: np.full(episodes, np.nan) for key in (*EPISODE_KEYS, "contact_lost")}
     outcome = np.full(episodes, RUNNING)
     obs = world.reset(seed=seed)
     first_id = int(world.episode_id.min())  # not 0 when the world was reset before
@@ -36,7 +45,7 @@ def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int
         if counted.any():
             rows, target = np.flatnonzero(counted), ids[counted]
             outcome[target] = info["outcome"][rows]
-            for key in EPISODE_KEYS:
+            for key in (*EPISODE_KEYS, "contact_lost"):
                 records[key][target] = info[key][rows]
             bar.update(len(rows))
     bar.close()
@@ -104,16 +113,32 @@ def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
     return mean, (mean - half, mean + half)
 
 
-def summarize(records: dict[str, np.ndarray]) -> dict:
-    """{"metrics": ..., "ci95": ..., "episodes": K}; rates as fractions."""
+def counted_outcome(records: dict[str, np.ndarray]) -> np.ndarray:
+    """Each episode's outcome in our counting: one that lost contact and went on (the paper's
+    counting) is a contact loss, whatever followed."""
     outcome = records["outcome"]
-    n = len(outcome)
+    lost = records.get("contact_lost", np.zeros(len(outcome))) > 0
+    return np.where(lost, CONTACT_LOSS, outcome)
+
+
+def summarize(records: dict[str, np.ndarray]) -> dict:
+    """{"metrics": ..., "ci95": ..., "episodes": K}; rates as fractions, in both countings of
+    success (module docstring). `records` may lack `contact_lost` (the Drake engine's, whose
+    episodes always end at a contact loss)."""
+    world_outcome = records["outcome"]
+    n = len(world_outcome)
+    outcome = counted_outcome(records)
     metrics, ci = {}, {}
+
+    def rate(key: str, hits: np.ndarray, measurable: bool = True) -> None:
+        count = int(np.sum(hits))
+        metrics[key] = count / n if n and measurable else math.nan
+        ci[key] = list(wilson_interval(count, n)) if measurable else [math.nan, math.nan]
+
     for key in RATE_KEYS:
-        count = int(np.sum(outcome == OUTCOME_NAMES.index(key)))
-        metrics[key] = count / n if n else math.nan
-        ci[key] = list(wilson_interval(count, n))
-    success = outcome == OUTCOME_NAMES.index("success")
+        rate(key, outcome == OUTCOME_NAMES.index(key))
+    rate("success_paper_counting", world_outcome == SUCCESS, measurable=not np.any(world_outcome == CONTACT_LOSS))
+    success = outcome == SUCCESS
     metrics["nav_time_s"], interval = mean_interval(records["nav_time_s"][success])
     ci["nav_time_s"] = list(interval)
     for key in EPISODE_KEYS[1:]:
@@ -140,6 +165,7 @@ def to_json(summary: dict) -> str:
 
 _ROWS = (
     ("Success rate (%)", "success", 100.0),
+    ("Success, paper's counting (%)", "success_paper_counting", 100.0),
     ("Dynamic collision rate (%)", "collision_dynamic", 100.0),
     ("Static collision rate (%)", "collision_static", 100.0),
     ("Contact loss rate (%)", "contact_loss", 100.0),
@@ -156,6 +182,8 @@ def format_table(summary: dict, title: str) -> str:
     """A plain-text table: metric, value, 95% interval."""
     lines = [title, f"{'metric':<28} {'value':>8}   95% CI"]
     for label, key, scale in _ROWS:
+        if key == "success_paper_counting" and not math.isfinite(summary["metrics"][key]):
+            continue  # not measurable: some episode ended at its contact loss
         value = summary["metrics"][key] * scale
         low, high = (v * scale for v in summary["ci95"][key])
         lines.append(f"{label:<28} {value:>8.2f}   [{low:.2f}, {high:.2f}]")

@@ -12,7 +12,11 @@ does not say which it used; with a crowd that ignores a Ridgeback-sized robot ev
 planners collide in about half the episodes (docs/policy.md), so both are reported. Rates are fractions with Wilson 95%
 intervals (conav_drake.evaluate). The paper counts success as 100 - collisions - timeouts,
 ignoring contact loss (its V1 row at 5 humans sums to 118 %); we count contact loss as a failure,
-so our success excludes it.
+so our success excludes it. Each cell is therefore measured twice: with contact loss ending the
+episode (every rate in the row), and with episodes going on after a loss
+(`RewardConfig.contact_loss_ends_episode` false), which gives `success_paper_counting`, the
+success the paper's column counts (conav_drake.evaluate). The second run draws its own episodes
+from the same seed.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ def paper_rows(table: int) -> list[dict]:
             "table": t, "model": model, "humans": humans, "patient_model": "paper_eq7", "crowd": "NA", "episodes": 50,
             "success": rate(success), "collision_dynamic": rate(dynamic), "collision_static": rate(static),
             "contact_loss": rate(contact), "timeout": rate(timeout), "nav_time_s": nav,
+            "success_paper_counting": rate(success),  # the paper's success column is in its own counting
         })
     return rows
 
@@ -68,22 +73,28 @@ def paper_rows(table: int) -> list[dict]:
 def measure_cell(
     model: str, scenario_name: str, humans: int, patient_model: str, crowd: str, episodes: int, seed: int
 ) -> dict:
-    """One measured cell on the fast world; raises ConfigError if the model's checkpoint is missing."""
+    """One measured cell on the fast world, in both countings of success (module docstring);
+    raises ConfigError if the model's checkpoint is missing."""
     from conav_drake.evaluate import run_episodes, summarize
     from conav_drake.policy.runner import load_any_policy, scenario_for_policy
     from conav_drake.world.config import scenario_config
     from conav_drake.world.world import CoNavWorld
 
-    scenario = scenario_config(scenario_name, humans=humans, patient_model=patient_model, crowd_reacts=CROWD_SETTINGS[crowd])
-    world = CoNavWorld(scenario_for_policy(scenario, model), min(64, episodes), seed=seed)
-    policy = load_any_policy(model, world)
-    summary = summarize(run_episodes(world, policy, episodes))
+    def summary_of(contact_loss_ends_episode: bool) -> dict:
+        scenario = scenario_config(scenario_name, humans=humans, patient_model=patient_model,
+                                   crowd_reacts=CROWD_SETTINGS[crowd], contact_loss_ends_episode=contact_loss_ends_episode)
+        world = CoNavWorld(scenario_for_policy(scenario, model), min(64, episodes), seed=seed)
+        return summarize(run_episodes(world, load_any_policy(model, world), episodes))
+
+    summary, going_on = summary_of(True), summary_of(False)
     metrics = summary["metrics"]
     row = {"model": model, "scenario": scenario_name, "humans": humans, "patient_model": patient_model, "crowd": crowd,
            "episodes": episodes}
     row.update({key: metrics[key] for key in RATE_FIELDS})
     row["nav_time_s"] = metrics["nav_time_s"]
+    row["success_paper_counting"] = going_on["metrics"]["success_paper_counting"]
     row["ci95"] = {key: summary["ci95"][key] for key in RATE_FIELDS + ("nav_time_s",)}
+    row["ci95"]["success_paper_counting"] = going_on["ci95"]["success_paper_counting"]
     return row
 
 
@@ -128,23 +139,27 @@ def _pct(value) -> str:
     return f"{100 * value:.1f}"
 
 
+def _with_interval(row: dict, key: str) -> str:
+    """A rate in percent, with its 95 % interval where the row was measured."""
+    if "ci95" not in row:
+        return _pct(row[key])
+    low, high = row["ci95"][key]
+    return f"{_pct(row[key])} [{_pct(low)}, {_pct(high)}]"
+
+
 def markdown_table(rows: list[dict]) -> str:
     header = (
         "| model | scenario | humans | patient | crowd | episodes | success % | dyn. collision % | static collision % "
-        "| contact loss % | timeout % | nav time s |"
+        "| contact loss % | timeout % | nav time s | success %, paper's counting |"
     )
-    lines = [header, "|" + "---|" * 12]
+    lines = [header, "|" + "---|" * 13]
     for r in rows:
         nav = r["nav_time_s"]
         nav_text = "NA" if nav is None or (isinstance(nav, float) and math.isnan(nav)) else f"{nav:.2f}"
-        if "ci95" in r:
-            low, high = r["ci95"]["success"]
-            success = f"{_pct(r['success'])} [{_pct(low)}, {_pct(high)}]"
-        else:
-            success = _pct(r["success"])
+        success, paper_counting = (_with_interval(r, key) for key in ("success", "success_paper_counting"))
         lines.append(
             f"| {r['model']} | {r.get('scenario', 'paper')} | {r['humans']} | {r['patient_model']} | {r['crowd']} | {r['episodes']} | {success} | "
             f"{_pct(r['collision_dynamic'])} | {_pct(r['collision_static'])} | {_pct(r['contact_loss'])} | "
-            f"{_pct(r['timeout'])} | {nav_text} |"
+            f"{_pct(r['timeout'])} | {nav_text} | {paper_counting} |"
         )
     return "\n".join(lines)

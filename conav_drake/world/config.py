@@ -337,6 +337,12 @@ class RewardConfig:
     # who pauses (docs/policy.md, session 8).
     contact_strain_factor: float = 0.0
     contact_strain_distance_m: float = 0.10
+    # True: contact loss ends the episode as a failure (our protocol). False: the paper's counting,
+    # success = 100 - collisions - timeouts with contact loss reported beside it (its V1 row at 5
+    # humans sums to 118 %), so the episode goes on after a loss and the world records it
+    # (`CoNavWorld.contact_lost`; conav_drake.evaluate gives both countings). For evaluation: the
+    # reward is unchanged, so every step beyond contact_distance_m pays contact_loss_reward.
+    contact_loss_ends_episode: bool = True
 
     def __post_init__(self) -> None:
         check_positive("contact_distance_m", self.contact_distance_m)
@@ -399,12 +405,14 @@ def scenario_config(
     patient_model: str | None = None,
     crowd_reacts: bool | None = None,
     base: str | None = None,
+    contact_loss_ends_episode: bool | None = None,
 ) -> ScenarioConfig:
     """A built-in scenario by name, or a YAML file. Overrides, each when not None: `humans` the
     human count, `patient_model` the patient model ("coupled" or "paper"), `crowd_reacts` whether
     humans avoid the robot and patient (crowd.react_to_robot; DS-RNN: False), `base` how the base
     follows its command (one of BASE_MODELS: the robot's velocity_time_constant_s and
-    max_acceleration_mps2)."""
+    max_acceleration_mps2), `contact_loss_ends_episode` the reward config's (False: the paper's
+    counting)."""
     if name_or_path in SCENARIO_NAMES:
         # Table 2's scenes: 2-7 humans with static obstacles (SOADRL's protocol).
         defaults = {"hospital_corridor": {"kind": "hospital_corridor", "humans": 7, "humans_min": 2,
@@ -430,6 +438,9 @@ def scenario_config(
         robot = dataclasses.replace(config.robot, velocity_time_constant_s=time_constant_s,
                                     max_acceleration_mps2=max_acceleration_mps2)
         config = dataclasses.replace(config, robot=robot)
+    if contact_loss_ends_episode is not None:
+        reward = dataclasses.replace(config.reward, contact_loss_ends_episode=contact_loss_ends_episode)
+        config = dataclasses.replace(config, reward=reward)
     return config
 
 

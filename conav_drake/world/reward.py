@@ -75,9 +75,11 @@ def episode_outcome(
     steps: np.ndarray,
     max_steps: int,
 ) -> np.ndarray:
-    """Outcome code (B,) after a step: RUNNING or one of the terminal outcomes."""
+    """Outcome code (B,) after a step: RUNNING or one of the terminal outcomes (CONTACT_LOSS only
+    when config.contact_loss_ends_episode)."""
+    collision, contact_loss, static, goal = _terminal(config, d_min, d_pr, d_o, d_goal, goal_tolerance_m)
     return np.select(
-        [*_terminal(config, d_min, d_pr, d_o, d_goal, goal_tolerance_m), steps >= max_steps],
+        [collision, contact_loss & config.contact_loss_ends_episode, static, goal, steps >= max_steps],
         [COLLISION_DYNAMIC, CONTACT_LOSS, COLLISION_STATIC, SUCCESS, TIMEOUT],
         default=RUNNING,
     )

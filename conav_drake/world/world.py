@@ -200,6 +200,7 @@ class CoNavWorld:
         self.path_length = np.zeros(b)
         self.min_human_distance = np.full(b, np.inf)
         self.intimate_steps = np.zeros(b, dtype=int)
+        self.contact_lost = np.zeros(b, dtype=bool)  # d_pr has exceeded the contact distance this episode
         self.previous_acceleration = np.zeros((b, 2))
         self.jerk_sum = np.zeros(b)
         self._needs_reset = True
@@ -248,6 +249,7 @@ class CoNavWorld:
         self.path_length[rows] = 0.0
         self.min_human_distance[rows] = np.inf
         self.intimate_steps[rows] = 0
+        self.contact_lost[rows] = False
         self.previous_acceleration[rows] = 0.0
         self.jerk_sum[rows] = 0.0
         self.last_seen[rows, :, :2] = np.asarray(config.observation.unseen_position_m)
@@ -389,6 +391,7 @@ class CoNavWorld:
         self.previous_goal_distance = d["d_goal"]
         self.min_human_distance = np.minimum(self.min_human_distance, d["d_min"])
         self.intimate_steps += d["d_min"] < INTIMATE_DISTANCE_M
+        self.contact_lost |= d["d_pr"] > config.reward.contact_distance_m
         self.update_human_goals()
 
         all_rows = np.arange(self.num_envs)
@@ -405,6 +408,7 @@ class CoNavWorld:
                 min_human_distance_m=self.min_human_distance.copy(),
                 intimate_share=self.intimate_steps / np.maximum(steps, 1.0),
                 mean_jerk_mps3=self.jerk_sum / np.maximum(steps - 1.0, 1.0),
+                contact_lost=self.contact_lost.astype(float),
                 final_obs={key: value.copy() for key, value in obs.items()},
                 _final_obs=ended.copy(),
             )

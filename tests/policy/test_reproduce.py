@@ -9,7 +9,7 @@ from conav_drake.config import ConfigError
 from conav_drake.reproduce import markdown_table, reproduce
 
 ROW_KEYS = {"table", "model", "humans", "patient_model", "crowd", "episodes", "success", "collision_dynamic",
-            "collision_static", "contact_loss", "timeout", "nav_time_s"}
+            "collision_static", "contact_loss", "timeout", "nav_time_s", "success_paper_counting"}
 
 
 def test_table_one_rows_for_each_crowd_and_patient_model():
@@ -23,9 +23,13 @@ def test_table_one_rows_for_each_crowd_and_patient_model():
         assert ROW_KEYS <= set(row)
         outcomes = sum(row[k] for k in ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout"))
         assert outcomes == pytest.approx(1.0)
+        # From episodes that went on after a contact loss: measurable in every cell.
+        low, high = row["ci95"]["success_paper_counting"]
+        assert 0.0 <= low <= row["success_paper_counting"] <= high <= 1.0
     paper = [r for r in rows if r["model"].startswith("paper_")]
     assert {r["model"] for r in paper} == {"paper_dsrnn", "paper_v1"}
-    assert "| crowd |" in markdown_table(rows)
+    assert all(r["success_paper_counting"] == r["success"] for r in paper)  # the paper's column is its counting
+    assert "| crowd |" in markdown_table(rows) and "paper's counting |" in markdown_table(rows)
 
 
 def test_cli_writes_json_and_markdown(tmp_path):

@@ -393,7 +393,7 @@ def test_evaluate_with_the_plants_base(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     evaluate.add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--base", "plant"])
-    with pytest.raises(ConfigError, match="--base apply to --engine fast only"):
+    with pytest.raises(ConfigError, match="--base and --contact-loss apply to --engine fast only"):
         args.func(args)
     # The fast world's safety filter models the scenario's base, as the diagram's models the plant's.
     from conav_drake.control.safety_filter import SafetyFilterConfig
@@ -480,3 +480,64 @@ def test_evaluate_at_the_drake_starts_and_behind_the_safety_layer(tmp_path):
     assert layered["safety_layer"] and "contact_loss" not in layered["outcomes"]
     with pytest.raises(ConfigError, match="--engine fast only"):
         _evaluate(tmp_path, "drake", *argv[:-2], "--engine", "drake", "--safety-layer")
+
+
+def test_episodes_can_go_on_after_a_contact_loss_for_the_papers_counting(tmp_path, capsys):
+    from conav_drake.evaluate import run_episodes, summarize
+    from conav_drake.world.reward import CONTACT_LOSS, SUCCESS
+
+    # `straight` jumps to 1 m/s, so the coupled patient falls behind in about half the episodes
+    # (docs/world.md); in the empty hall nothing else can go wrong.
+    records = {}
+    for ends in (True, False):
+        scenario = scenario_config("circle_crossing", humans=0, contact_loss_ends_episode=ends)
+        world = CoNavWorld(scenario, 8, seed=3)
+        records[ends] = run_episodes(world, make_policy("straight", world), 24)
+    ended, going_on = records[True], records[False]
+    assert np.array_equal(ended["contact_lost"] > 0, ended["outcome"] == CONTACT_LOSS)
+    assert np.any(ended["outcome"] == CONTACT_LOSS)
+    lost = going_on["contact_lost"] > 0
+    assert 0 < lost.sum() < 24 and not np.any(going_on["outcome"] == CONTACT_LOSS)
+    assert np.all(going_on["outcome"] == SUCCESS)  # the lost patients' robots reach the goal too
+
+    # Our counting is the same either way; the paper's needs the episodes that went on.
+    ours, papers = summarize(ended)["metrics"], summarize(going_on)["metrics"]
+    assert np.isnan(ours["success_paper_counting"])
+    assert papers["success_paper_counting"] == 1.0
+    assert papers["contact_loss"] == pytest.approx(lost.mean())
+    assert papers["success"] == pytest.approx(1.0 - lost.mean())
+
+    argv = ["--policy", "straight", "--scenario", "circle_crossing", "--humans", "0", "--episodes", "24", "--seed", "3",
+            "--batch", "8"]
+    summary = json.loads(_evaluate(tmp_path, "going_on", *argv, "--contact-loss", "continues"))
+    assert summary["contact_loss"] == "continues" and summary["metrics"]["success_paper_counting"] == 1.0
+    assert summary["outcomes"].count("contact_loss") == lost.sum()  # episode by episode in our counting
+    assert "Success, paper's counting (%)" in capsys.readouterr().out
+    _evaluate(tmp_path, "ended", *argv)
+    assert "paper's counting" not in capsys.readouterr().out  # not measurable when a loss ends the episode
+    from conav_drake.commands import evaluate
+
+    parser = argparse.ArgumentParser()
+    evaluate.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--contact-loss", "continues"])
+    with pytest.raises(ConfigError, match="--base and --contact-loss apply to --engine fast only"):
+        args.func(args)
+
+
+def test_both_countings_from_episode_records():
+    from conav_drake.evaluate import summarize
+    from conav_drake.world.reward import COLLISION_DYNAMIC, CONTACT_LOSS, SUCCESS, TIMEOUT
+
+    outcome = np.array([SUCCESS, SUCCESS, COLLISION_DYNAMIC, TIMEOUT])
+    nan = np.full(4, np.nan)
+    records = {"outcome": outcome, "nav_time_s": np.array([10.0, 12.0, np.nan, np.nan]), "path_length_m": nan,
+               "min_human_distance_m": nan, "intimate_share": nan, "mean_jerk_mps3": nan}
+    went_on = summarize({**records, "contact_lost": np.array([1.0, 0.0, 1.0, 0.0])})["metrics"]
+    assert (went_on["success"], went_on["contact_loss"], went_on["collision_dynamic"], went_on["timeout"]) == \
+        (0.25, 0.5, 0.0, 0.25)
+    assert went_on["success_paper_counting"] == 0.5 and went_on["nav_time_s"] == 12.0  # over our successes
+    # Records without `contact_lost` (the Drake engine's): the outcomes as they are.
+    drake = summarize(records)["metrics"]
+    assert (drake["success"], drake["success_paper_counting"], drake["contact_loss"]) == (0.5, 0.5, 0.0)
+    ended = summarize({**records, "outcome": np.array([SUCCESS, CONTACT_LOSS, COLLISION_DYNAMIC, TIMEOUT])})["metrics"]
+    assert ended["success"] == 0.25 and np.isnan(ended["success_paper_counting"])
