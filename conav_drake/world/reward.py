@@ -65,6 +65,14 @@ def paper_reward(
     return reward
 
 
+def loses_contact(config: RewardConfig, d_min: np.ndarray, d_pr: np.ndarray) -> np.ndarray:
+    """(B,) whether this step is a contact loss as the outcome counts it: the patient beyond the
+    contact distance and no collision with a human in the same step, which comes first in Eq. 6's
+    order (also where the episode goes on after the loss, RewardConfig.contact_loss_ends_episode)."""
+    collision, contact_loss = _terminal(config, d_min, d_pr, np.inf, np.inf, 0.0)[:2]
+    return contact_loss & ~collision
+
+
 def episode_outcome(
     config: RewardConfig,
     d_min: np.ndarray,

@@ -39,7 +39,7 @@ from conav_drake.world.navigation import robot_navigation_field
 from conav_drake.world.observation import lidar_beam_angles, lidar_features, observation_spaces
 from conav_drake.world.orca import orca_velocities
 from conav_drake.world.patients import PatientState, patient_velocity
-from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, paper_reward
+from conav_drake.world.reward import OUTCOME_NAMES, RUNNING, episode_outcome, loses_contact, paper_reward
 from conav_drake.world.scenarios import (
     PARKED_POSITION_M,
     InitialStatePool,
@@ -391,7 +391,7 @@ class CoNavWorld:
         self.previous_goal_distance = d["d_goal"]
         self.min_human_distance = np.minimum(self.min_human_distance, d["d_min"])
         self.intimate_steps += d["d_min"] < INTIMATE_DISTANCE_M
-        self.contact_lost |= d["d_pr"] > config.reward.contact_distance_m
+        self.contact_lost |= loses_contact(config.reward, d["d_min"], d["d_pr"])
         self.update_human_goals()
 
         all_rows = np.arange(self.num_envs)

@@ -14,7 +14,7 @@ from conav_drake.platform import (
     FRONT_LIDAR_XY_YAW,
     HANDLE_IN_BASE,
 )
-from conav_drake.world.config import SCENARIO_DIR, RobotConfig, ScenarioConfig, scenario_config
+from conav_drake.world.config import SCENARIO_DIR, RewardConfig, RobotConfig, ScenarioConfig, scenario_config
 from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
 from conav_drake.world.policies import make_policy
 from conav_drake.world.world import CoNavWorld, base_lag_s, base_response, command_for_displacement
@@ -494,7 +494,6 @@ def test_episodes_can_go_on_after_a_contact_loss_for_the_papers_counting(tmp_pat
         world = CoNavWorld(scenario, 8, seed=3)
         records[ends] = run_episodes(world, make_policy("straight", world), 24)
     ended, going_on = records[True], records[False]
-    assert np.array_equal(ended["contact_lost"] > 0, ended["outcome"] == CONTACT_LOSS)
     assert np.any(ended["outcome"] == CONTACT_LOSS)
     lost = going_on["contact_lost"] > 0
     assert 0 < lost.sum() < 24 and not np.any(going_on["outcome"] == CONTACT_LOSS)
@@ -541,3 +540,17 @@ def test_both_countings_from_episode_records():
     assert (drake["success"], drake["success_paper_counting"], drake["contact_loss"]) == (0.5, 0.5, 0.0)
     ended = summarize({**records, "outcome": np.array([SUCCESS, CONTACT_LOSS, COLLISION_DYNAMIC, TIMEOUT])})["metrics"]
     assert ended["success"] == 0.25 and np.isnan(ended["success_paper_counting"])
+
+
+def test_a_contact_loss_counts_only_where_the_outcome_says_so():
+    from conav_drake.evaluate import run_episodes
+    from conav_drake.world.reward import CONTACT_LOSS, loses_contact
+
+    # Eq. 6's order: a collision in the same step comes first.
+    reward = RewardConfig()
+    assert list(loses_contact(reward, np.array([-0.1, 0.1, 0.1]), np.array([0.3, 0.3, 0.2]))) == [False, True, False]
+    # Humans who walk through the robot: collisions and contact losses, some in the same step.
+    scenario = scenario_config("circle_crossing", humans=10, crowd_reacts=False)
+    world = CoNavWorld(scenario, 16, seed=0)
+    records = run_episodes(world, make_policy("straight", world), 96)
+    assert np.array_equal(records["contact_lost"] > 0, records["outcome"] == CONTACT_LOSS)
