@@ -14,8 +14,10 @@ def add_parser(subparsers) -> None:
         help="measure the paper's Table 1 or 2 on the fast world, beside the paper's numbers",
         description="Evaluates the shipped policies (models/policies/) in each cell of the paper's "
         "table with the coupled and the literal (Eq. 7) patient models and a crowd that reacts to "
-        "the robot or ignores it; prints and writes markdown "
-        "and JSON with 95%% intervals. Models without a shipped checkpoint are reported and skipped.",
+        "the robot or ignores it, with success in our counting (contact loss is a failure) and in "
+        "the paper's (100 - collisions - timeouts, from a second run whose episodes go on after a "
+        "contact loss); prints and writes markdown "
+        "and JSON with 95% intervals. Models without a shipped checkpoint are reported and skipped.",
     )
     parser.add_argument("--table", type=int, choices=(1, 2), required=True)
     parser.add_argument("--episodes", type=int, default=500, help="episodes per cell")
