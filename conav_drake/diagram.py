@@ -264,6 +264,10 @@ def episode_world(config: CoNavDiagramConfig):
     if scenario.robot.slow_episode_probability > 0.0:
         raise ConfigError("robot.slow_episode_probability: a training option of the fast world; the "
                           "diagram's base has one top speed (robot.max_speed_mps), so set it to 0")
+    if not scenario.reward.contact_loss_ends_episode:
+        raise ConfigError("reward.contact_loss_ends_episode: false is the fast world's evaluation of the paper's "
+                          "counting; the diagram's EpisodeMonitor ends an episode at its contact loss, so set it "
+                          "to true")
     if not scenario.robot.instant_base:
         raise ConfigError("robot.velocity_time_constant_s, robot.max_acceleration_mps2: the fast world's model of "
                           "the base; the diagram's base is the plant itself, so leave them at 0 and null")

@@ -113,7 +113,7 @@ def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
     return mean, (mean - half, mean + half)
 
 
-def counted_outcome(records: dict[str, np.ndarray]) -> np.ndarray:
+def outcome_in_our_counting(records: dict[str, np.ndarray]) -> np.ndarray:
     """Each episode's outcome in our counting: one that lost contact and went on (the paper's
     counting) is a contact loss, whatever followed."""
     outcome = records["outcome"]
@@ -123,11 +123,11 @@ def counted_outcome(records: dict[str, np.ndarray]) -> np.ndarray:
 
 def summarize(records: dict[str, np.ndarray]) -> dict:
     """{"metrics": ..., "ci95": ..., "episodes": K}; rates as fractions, in both countings of
-    success (module docstring). `records` may lack `contact_lost` (the Drake engine's, whose
-    episodes always end at a contact loss)."""
+    success (module docstring). `records` may lack `contact_lost`: the Drake engine's, whose
+    episodes end at a contact loss (`diagram.episode_world` refuses contact_loss_ends_episode false)."""
     world_outcome = records["outcome"]
     n = len(world_outcome)
-    outcome = counted_outcome(records)
+    outcome = outcome_in_our_counting(records)
     metrics, ci = {}, {}
 
     def rate(key: str, hits: np.ndarray, measurable: bool = True) -> None:

@@ -37,10 +37,12 @@ def add_parser(subparsers) -> None:
                            "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused; "
                            "without --crowd-reacts the crowd reacts, as the Drake engine's default)")
     fast.add_argument("--base", choices=tuple(BASE_MODELS), help=BASE_HELP)
-    fast.add_argument("--contact-loss", choices=CONTACT_LOSS_COUNTINGS, default="ends",
-                      help="ends: a contact loss ends the episode as a failure (our counting); continues: the "
-                           "episode goes on, for the paper's counting of success (100 - collisions - timeouts, "
-                           "printed beside ours); overrides reward.contact_loss_ends_episode")
+    fast.add_argument("--contact-loss", choices=CONTACT_LOSS_COUNTINGS, default=None,
+                      help="ends (the default): a contact loss ends the episode as a failure (our counting); "
+                           "continues: the episode goes on, for the paper's counting of success (100 - collisions "
+                           "- timeouts, printed beside ours; the rates in our counting stay, while distances, "
+                           "path and jerk then include the walk after the loss); overrides "
+                           "reward.contact_loss_ends_episode")
     fast.add_argument("--safety-layer", action="store_true",
                       help="the OSQP filter and the safety stop between the policy and the world "
                            "(the scenario's filter defaults and the ablation's stop at 0.20 m)")
@@ -63,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
 
     from conav_drake.config import ConfigError, check_range
     from conav_drake.evaluate import (
-        counted_outcome,
         format_table,
+        outcome_in_our_counting,
         run_drake_episodes,
         run_episodes,
         run_episodes_from_drake_starts,
@@ -83,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config
 
-        if args.starts != "batch" or args.safety_layer or args.base is not None or args.contact_loss != "ends":
+        if args.starts != "batch" or args.safety_layer or args.base is not None or args.contact_loss is not None:
             raise ConfigError("--starts, --safety-layer, --base and --contact-loss apply to --engine fast only "
                               "(the Drake engine's layer is on unless --no-filter / --no-stop; its base is the plant; "
                               "its episodes end at a contact loss)")
@@ -115,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
 
             crowd_reacts = CoNavDiagramConfig.crowd_reacts  # the Drake engine's crowd, not the scenario's
         scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient, crowd_reacts=crowd_reacts,
-                                   base=args.base, contact_loss_ends_episode=args.contact_loss == "ends")
+                                   base=args.base,
+                                   contact_loss_ends_episode=None if args.contact_loss is None else args.contact_loss == "ends")
         scenario = scenario_for_policy(scenario, args.policy)
 
         if args.starts == "drake":
@@ -130,11 +133,11 @@ def run(args: argparse.Namespace) -> int:
             records = run_episodes(world, policy, args.episodes, progress=True)
             batch = world.num_envs
         extra = {"safety_layer": args.safety_layer, "starts": args.starts, "base": scenario.robot.base_model,
-                 "contact_loss": args.contact_loss}
+                 "contact_loss_counting": "ends" if scenario.reward.contact_loss_ends_episode else "continues"}
     summary = summarize(records)
     summary.update(extra)
     # Episode by episode, for paired comparisons of two runs (Drake: seeds seed, seed + 1, ...).
-    summary["outcomes"] = [OUTCOME_NAMES[int(code)] for code in counted_outcome(records)]
+    summary["outcomes"] = [OUTCOME_NAMES[int(code)] for code in outcome_in_our_counting(records)]
     summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=scenario.humans,
                    humans_min=scenario.humans_min, patient=scenario.patient.model,
                    crowd_reacts=scenario.crowd.react_to_robot, seed=args.seed, batch=batch)

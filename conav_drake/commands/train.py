@@ -103,6 +103,11 @@ def training_scenario(args):
     crowd_reacts = optional_yes(args.crowd_reacts)
     scenario = scenario_config(args.scenario, humans=args.humans, patient_model=args.patient_model, crowd_reacts=crowd_reacts,
                                base=args.base)
+    if not scenario.reward.contact_loss_ends_episode:
+        # Going on after a loss pays -20 every step beyond the contact distance, and the training
+        # log would count success the paper's way: an evaluation setting only.
+        raise ConfigError("reward.contact_loss_ends_episode: false is for evaluation (conav evaluate "
+                          "--contact-loss continues); train with true")
     if args.humans_min is not None:
         if args.humans is None:
             raise ConfigError("--humans-min needs --humans (the largest count)")

@@ -210,10 +210,13 @@ def run_cell(config: AblationConfig, cell: Cell) -> dict:
     stop_layer = StopLayer(world, config.stop) if cell.stop == "on" else None
     records = run_episodes(world, SafetyStack(policy, filter_layer, stop_layer), cell.episodes)
     summary = summarize(records)
+    # The grid counts success our way; the paper's counting needs episodes that go on after a
+    # contact loss (conav evaluate --contact-loss continues), so it is left out here.
+    ours = [key for key in summary["metrics"] if key != "success_paper_counting"]
     result = {
         "cell": dataclasses.asdict(cell),
-        "metrics": summary["metrics"],
-        "ci95": summary["ci95"],
+        "metrics": {key: summary["metrics"][key] for key in ours},
+        "ci95": {key: summary["ci95"][key] for key in ours},
         "episodes": summary["episodes"],
         "wall_s": time.perf_counter() - start,
     }

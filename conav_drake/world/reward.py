@@ -28,10 +28,18 @@ RUNNING, SUCCESS, COLLISION_DYNAMIC, COLLISION_STATIC, CONTACT_LOSS, TIMEOUT = r
 OUTCOME_NAMES = ("running", "success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
 
 
+def _collided(d_min):
+    return d_min < 0.0
+
+
+def _beyond_contact(config: RewardConfig, d_pr):
+    return d_pr > config.contact_distance_m
+
+
 def _terminal(config: RewardConfig, d_min, d_pr, d_o, d_goal, goal_tolerance_m: float) -> tuple:
     """Eq. 5/6's conditions that end an episode, in the printed order: collision, contact loss,
     static collision, goal (the reward's branches and the outcome share them)."""
-    return d_min < 0.0, d_pr > config.contact_distance_m, d_o < config.static_distance_m, d_goal < goal_tolerance_m
+    return _collided(d_min), _beyond_contact(config, d_pr), d_o < config.static_distance_m, d_goal < goal_tolerance_m
 
 
 def paper_reward(
@@ -69,8 +77,7 @@ def loses_contact(config: RewardConfig, d_min: np.ndarray, d_pr: np.ndarray) -> 
     """(B,) whether this step is a contact loss as the outcome counts it: the patient beyond the
     contact distance and no collision with a human in the same step, which comes first in Eq. 6's
     order (also where the episode goes on after the loss, RewardConfig.contact_loss_ends_episode)."""
-    collision, contact_loss = _terminal(config, d_min, d_pr, np.inf, np.inf, 0.0)[:2]
-    return contact_loss & ~collision
+    return _beyond_contact(config, d_pr) & ~_collided(d_min)
 
 
 def episode_outcome(

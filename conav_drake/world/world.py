@@ -200,7 +200,7 @@ class CoNavWorld:
         self.path_length = np.zeros(b)
         self.min_human_distance = np.full(b, np.inf)
         self.intimate_steps = np.zeros(b, dtype=int)
-        self.contact_lost = np.zeros(b, dtype=bool)  # d_pr has exceeded the contact distance this episode
+        self.contact_lost = np.zeros(b, dtype=bool)  # a step of this episode was a contact loss (loses_contact)
         self.previous_acceleration = np.zeros((b, 2))
         self.jerk_sum = np.zeros(b)
         self._needs_reset = True

@@ -142,6 +142,10 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--model", "dsrnn",
                  "--patient-path", "attention_and_node"]) == 2
     assert "--patient-path: patient_path: variant 'dsrnn' has no patient edge" in capsys.readouterr().err
+    going_on = tmp_path / "going_on.yaml"  # the paper's counting is an evaluation setting
+    going_on.write_text("kind: circle_crossing\nreward: {contact_loss_ends_episode: false}\n")
+    assert main([*run[:-3], "--scenario", str(going_on), "--out", str(tmp_path / "bad"), "--steps", "64"]) == 2
+    assert "reward.contact_loss_ends_episode: false is for evaluation" in capsys.readouterr().err
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--contact-weight", "5"]) == 2
     assert "--contact-weight: applies to --imitate only" in capsys.readouterr().err
     weighted = [*run[:-3], "--out", str(tmp_path / "weighted"), "--steps", "64", "--imitate", "guide", "--no-progress"]

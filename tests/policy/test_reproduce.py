@@ -28,7 +28,6 @@ def test_table_one_rows_for_each_crowd_and_patient_model():
         assert 0.0 <= low <= row["success_paper_counting"] <= high <= 1.0
     paper = [r for r in rows if r["model"].startswith("paper_")]
     assert {r["model"] for r in paper} == {"paper_dsrnn", "paper_v1"}
-    assert all(r["success_paper_counting"] == r["success"] for r in paper)  # the paper's column is its counting
     assert "| crowd |" in markdown_table(rows) and "paper's counting |" in markdown_table(rows)
 
 

@@ -509,11 +509,22 @@ def test_episodes_can_go_on_after_a_contact_loss_for_the_papers_counting(tmp_pat
     argv = ["--policy", "straight", "--scenario", "circle_crossing", "--humans", "0", "--episodes", "24", "--seed", "3",
             "--batch", "8"]
     summary = json.loads(_evaluate(tmp_path, "going_on", *argv, "--contact-loss", "continues"))
-    assert summary["contact_loss"] == "continues" and summary["metrics"]["success_paper_counting"] == 1.0
+    assert summary["contact_loss_counting"] == "continues" and summary["metrics"]["success_paper_counting"] == 1.0
     assert summary["outcomes"].count("contact_loss") == lost.sum()  # episode by episode in our counting
     assert "Success, paper's counting (%)" in capsys.readouterr().out
-    _evaluate(tmp_path, "ended", *argv)
+    assert json.loads(_evaluate(tmp_path, "ended", *argv))["contact_loss_counting"] == "ends"
     assert "paper's counting" not in capsys.readouterr().out  # not measurable when a loss ends the episode
+    going_on_yaml = tmp_path / "going_on.yaml"  # a scenario's own setting holds unless the flag is given
+    going_on_yaml.write_text("kind: circle_crossing\nreward: {contact_loss_ends_episode: false}\n")
+    argv[argv.index("circle_crossing")] = str(going_on_yaml)
+    from_yaml = json.loads(_evaluate(tmp_path, "from_yaml", *argv))
+    assert from_yaml["contact_loss_counting"] == "continues" and from_yaml["metrics"] == summary["metrics"]
+    assert json.loads(_evaluate(tmp_path, "flag", *argv, "--contact-loss", "ends"))["contact_loss_counting"] == "ends"
+    # The diagram's episodes end at a contact loss: such a scenario is refused there.
+    from conav_drake.diagram import CoNavDiagramConfig, episode_world
+
+    with pytest.raises(ConfigError, match="reward.contact_loss_ends_episode: false is the fast world's evaluation"):
+        episode_world(CoNavDiagramConfig(scenario=str(going_on_yaml), humans=0))
     from conav_drake.commands import evaluate
 
     parser = argparse.ArgumentParser()
@@ -542,7 +553,7 @@ def test_both_countings_from_episode_records():
     assert ended["success"] == 0.25 and np.isnan(ended["success_paper_counting"])
 
 
-def test_a_contact_loss_counts_only_where_the_outcome_says_so():
+def test_a_contact_loss_counts_only_where_the_outcome_says_so(monkeypatch):
     from conav_drake.evaluate import run_episodes
     from conav_drake.world.reward import CONTACT_LOSS, loses_contact
 
@@ -550,7 +561,17 @@ def test_a_contact_loss_counts_only_where_the_outcome_says_so():
     reward = RewardConfig()
     assert list(loses_contact(reward, np.array([-0.1, 0.1, 0.1]), np.array([0.3, 0.3, 0.2]))) == [False, True, False]
     # Humans who walk through the robot: collisions and contact losses, some in the same step.
+    from conav_drake.world import world as world_module
+
+    both_at_once = []
+
+    def counting(config, d_min, d_pr):
+        both_at_once.append(np.sum((d_min < 0.0) & (d_pr > config.contact_distance_m)))
+        return loses_contact(config, d_min, d_pr)
+
     scenario = scenario_config("circle_crossing", humans=10, crowd_reacts=False)
     world = CoNavWorld(scenario, 16, seed=0)
+    monkeypatch.setattr(world_module, "loses_contact", counting)
     records = run_episodes(world, make_policy("straight", world), 96)
+    assert sum(both_at_once) > 0
     assert np.array_equal(records["contact_lost"] > 0, records["outcome"] == CONTACT_LOSS)
