@@ -198,6 +198,15 @@ def test_evaluate_drake_engine_json(tmp_path):
     assert 0.0 < summary["control_chain_p99_ms"] < 1e3
     # The ground-truth "estimate" is the patient itself.
     assert summary["patient_position_rmse_m"] == summary["patient_along_track_error_m"] == 0.0
+    # Without --seed the config's seed holds; --batch is the fast engine's.
+    config = tmp_path / "seeded.yaml"
+    config.write_text("seed: 5\n")
+    assert main(["evaluate", "--engine", "drake", "--config", str(config), "--policy", "straight", "--scenario",
+                 "circle_crossing", "--humans", "2", "--episodes", "1", "--perception", "ground_truth",
+                 "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["seed"] == 5
+    assert main(["evaluate", "--engine", "drake", "--policy", "straight", "--scenario", "circle_crossing",
+                 "--batch", "8"]) == 2
 
 
 def test_the_control_chain_adds_each_ticks_own_scan_detector_ekf_policy_and_filter():

@@ -9,3 +9,47 @@ POLICY_HELP = ("a scripted policy (straight, orca, patient_follow, path_follow, 
 def optional_yes(value: str | None) -> bool | None:
     """A `--flag {yes,no}` option that overrides a config only when given: True, False or None."""
     return None if value is None else value == "yes"
+
+
+def seed(text: str) -> int:
+    """argparse type of a --seed: numpy seeds are integers >= 0."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
+def output_file(*suffixes: str):
+    """argparse type of an output file: a path that is not a directory, ending in one of
+    `suffixes` when given (a plot's format is its suffix), checked before any work is done."""
+    import argparse
+    from pathlib import Path
+
+    def check(text: str) -> Path:
+        path = Path(text)
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
+        if suffixes and path.suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(f"must end in one of {list(suffixes)}, got {text!r}")
+        return path
+
+    return check
+
+
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def output_dir(text: str):
+    """argparse type of an output directory: a path that is not an existing file."""
+    import argparse
+    from pathlib import Path
+
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a directory")
+    return path

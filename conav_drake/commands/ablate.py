@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from conav_drake.commands import output_dir
+
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "ablation" / "default.yaml"
 
 
@@ -26,7 +28,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                         help="AblationConfig YAML (default: configs/ablation/default.yaml)")
-    parser.add_argument("--output-dir", type=Path, default=None, help="overrides output_dir of the config")
+    parser.add_argument("--output-dir", type=output_dir, default=None, help="overrides output_dir of the config")
     parser.add_argument("--episodes", type=int, default=None, help="overrides episodes (every policy)")
     parser.add_argument("--workers", type=int, default=None, help="overrides workers (Ray local: CPUs)")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",

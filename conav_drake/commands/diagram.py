@@ -7,6 +7,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from conav_drake.commands import output_dir
+
 DEFAULT_DIR = Path(__file__).resolve().parent.parent.parent / "diagrams"
 
 
@@ -18,7 +20,7 @@ def add_parser(subparsers) -> None:
         "source and, with Graphviz's `dot` installed, SVG and PNG renderings.",
     )
     parser.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML (defaults built in)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_DIR, help="output directory")
+    parser.add_argument("--out", type=output_dir, default=DEFAULT_DIR, help="output directory")
     parser.add_argument("--name", default="conav_diagram", help="file name stem")
     parser.set_defaults(func=run)
 

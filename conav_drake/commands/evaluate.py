@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from conav_drake.commands import POLICY_HELP, optional_yes
+from conav_drake.commands import POLICY_HELP, optional_yes, output_file, seed
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
 ENGINES = ("fast", "drake")
@@ -29,12 +29,13 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--crowd-reacts", choices=("yes", "no"), default=None,
                         help="whether humans avoid the robot and patient (overrides crowd.react_to_robot)")
     parser.add_argument("--episodes", type=int, default=500)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed, default=None,
+                        help="the first episode's seed (default 0; the Drake engine: its --config's seed)")
     fast = parser.add_argument_group("fast engine")
-    fast.add_argument("--batch", type=int, default=64, help="episodes simulated at once")
+    fast.add_argument("--batch", type=int, default=None, help="episodes simulated at once (default 64)")
     fast.add_argument("--starts", choices=("batch", "drake"), default="batch",
                       help="drake: episode k alone in a world seeded seed + k, the starts the Drake engine "
-                           "draws, so the two engines' JSON `outcomes` pair episode by episode (--batch unused; "
+                           "draws, so the two engines' JSON `outcomes` pair episode by episode (no --batch; "
                            "without --crowd-reacts the crowd reacts, as the Drake engine's default)")
     fast.add_argument("--base", choices=tuple(BASE_MODELS), help=BASE_HELP)
     fast.add_argument("--contact-loss", choices=CONTACT_LOSS_COUNTINGS, default=None,
@@ -55,7 +56,7 @@ def add_parser(subparsers) -> None:
                         help="--engine drake and --starts drake: episodes run in this many processes (each depends "
                              "only on its seed, so the outcomes are the same for any number; the Drake engine's "
                              "real-time factor and latencies are then measured with the workers loading the machine)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the summary here")
+    parser.add_argument("--json", type=output_file(), default=None, help="also write the summary here")
     parser.set_defaults(func=run)
 
 
@@ -77,7 +78,10 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     check_range("episodes", args.episodes, 1, 10**7)
-    check_range("batch", args.batch, 1, 4096)
+    if args.batch is not None and (args.engine == "drake" or args.starts == "drake"):
+        raise ConfigError("--batch: the fast engine's batch; --engine drake and --starts drake run one episode at a time")
+    batch = 64 if args.batch is None else args.batch
+    check_range("batch", batch, 1, 4096)
     check_range("workers", args.workers, 1, 256)
     if args.humans is not None and args.humans < 0:
         raise ConfigError(f"humans: must be >= 0, got {args.humans}")
@@ -96,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
             crowd_reacts=crowd_reacts,
             filter=False if args.no_filter else None, stop=False if args.no_stop else None,
         )
+        first_seed = config.seed
         records, figures = run_drake_episodes(config, args.episodes, progress=True, workers=args.workers)
         extra = dict(figures, filter=config.filter, stop=config.stop, perception=config.perception)
         scenario = episode_world(config).config
@@ -120,13 +125,14 @@ def run(args: argparse.Namespace) -> int:
                                    base=args.base,
                                    contact_loss_ends_episode=None if args.contact_loss is None else args.contact_loss == "ends")
         scenario = scenario_for_policy(scenario, args.policy)
+        first_seed = 0 if args.seed is None else args.seed
 
         if args.starts == "drake":
-            records = run_episodes_from_drake_starts(scenario, args.policy, args.episodes, args.seed,
+            records = run_episodes_from_drake_starts(scenario, args.policy, args.episodes, first_seed,
                                                      args.safety_layer, args.workers, progress=True)
             batch = 1
         else:
-            world = CoNavWorld(scenario, min(args.batch, args.episodes), seed=args.seed)
+            world = CoNavWorld(scenario, min(batch, args.episodes), seed=first_seed)
             policy = load_any_policy(args.policy, world)
             if args.safety_layer:
                 policy = behind_safety_layer(policy, world, scenario)
@@ -140,9 +146,9 @@ def run(args: argparse.Namespace) -> int:
     summary["outcomes"] = [OUTCOME_NAMES[int(code)] for code in outcome_in_our_counting(records)]
     summary.update(engine=args.engine, policy=args.policy, scenario=args.scenario, humans=scenario.humans,
                    humans_min=scenario.humans_min, patient=scenario.patient.model,
-                   crowd_reacts=scenario.crowd.react_to_robot, seed=args.seed, batch=batch)
+                   crowd_reacts=scenario.crowd.react_to_robot, seed=first_seed, batch=batch)
     title = (f"{args.policy} on {args.scenario} ({scenario.humans} humans, {scenario.patient.model} patient, "
-             f"seed {args.seed}, engine {args.engine})")
+             f"seed {first_seed}, engine {args.engine})")
     print(format_table(summary, title))
     if args.engine == "drake":
         print(f"filter interventions per tick: {summary['intervention_rate']:.3f}; "

@@ -7,6 +7,7 @@ import json
 import os
 from pathlib import Path
 
+from conav_drake.commands import PLOT_SUFFIXES, output_file
 from conav_drake.commands.perception_train import DEFAULT_CLASSICAL, DEFAULT_WEIGHTS, display_path
 
 
@@ -16,9 +17,9 @@ def add_parser(subparsers) -> None:
         help="evaluate the leg detectors and the gait EKF on the fixed synthetic test set",
         description=__doc__,
     )
-    parser.add_argument("--json", type=Path, required=True, help="write the figures here as JSON")
-    parser.add_argument("--plot", type=Path, help="PNG: scan, grid, detections, EKF track (default: next to --json)")
-    parser.add_argument("--table", type=Path, help="Markdown table (default: next to --json)")
+    parser.add_argument("--json", type=output_file(), required=True, help="write the figures here as JSON")
+    parser.add_argument("--plot", type=output_file(*PLOT_SUFFIXES), help="PNG: scan, grid, detections, EKF track (default: next to --json)")
+    parser.add_argument("--table", type=output_file(), help="Markdown table (default: next to --json)")
     parser.add_argument("--config", type=Path, help="EvalConfig YAML (conav_drake.perception.evaluation.EvalConfig)")
     parser.add_argument("--unet", type=Path, default=DEFAULT_WEIGHTS,
                         help=f"U-Net safetensors, JSON next to it (default {display_path(DEFAULT_WEIGHTS)})")

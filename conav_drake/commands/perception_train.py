@@ -9,6 +9,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from conav_drake.commands import output_file
+
 # The shipped detectors live in the repository's models/perception/, wherever conav is run from.
 REPOSITORY = Path(__file__).resolve().parents[2]
 DEFAULT_WEIGHTS = REPOSITORY / "models" / "perception" / "unet_legs.safetensors"
@@ -33,7 +35,7 @@ def add_parser(subparsers) -> None:
                         help="train the U-Net (default) or fit the classical baseline's classifier")
     parser.add_argument("--config", type=Path, help="TrainConfig YAML (fields of conav_drake.perception.training.TrainConfig)")
     parser.add_argument("--steps", type=int, help="total optimizer steps (overrides the config)")
-    parser.add_argument("--weights", type=Path, help=f"output: U-Net safetensors (+ .json next to it), default "
+    parser.add_argument("--weights", type=output_file(), help=f"output: U-Net safetensors (+ .json next to it), default "
                         f"{display_path(DEFAULT_WEIGHTS)}; classical JSON, default {display_path(DEFAULT_CLASSICAL)}")
     parser.add_argument("--checkpoint", type=Path, default=Path("out/perception/unet_checkpoint.pt"))
     parser.add_argument("--log", type=Path, default=Path("out/perception/unet_train_log.csv"), help="CSV training log")

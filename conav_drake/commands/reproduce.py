@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from conav_drake.commands import output_file, seed
 from conav_drake.reproduce import CELLS
 
 
@@ -21,13 +21,13 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--table", type=int, choices=(1, 2), required=True)
     parser.add_argument("--episodes", type=int, default=500, help="episodes per cell")
-    parser.add_argument("--seed", type=int, default=1000, help="evaluation seed (training uses others)")
+    parser.add_argument("--seed", type=seed, default=1000, help="evaluation seed (training uses others)")
     parser.add_argument("--models", nargs="+", choices=sorted({model for cells in CELLS.values() for model, _, _ in cells}),
                         help="only these models")
     parser.add_argument("--crowd", nargs="+", choices=("reacts", "ignores"), default=["reacts", "ignores"],
                         help="humans that avoid the robot and patient, that do not (DS-RNN), or both (default)")
-    parser.add_argument("--markdown", type=Path, help="write the markdown table here")
-    parser.add_argument("--json", type=Path, help="write {'rows': [...]} here")
+    parser.add_argument("--markdown", type=output_file(), help="write the markdown table here")
+    parser.add_argument("--json", type=output_file(), help="write {'rows': [...]} here")
     parser.set_defaults(func=run)
 
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from conav_drake.commands import POLICY_HELP
+from conav_drake.commands import PLOT_SUFFIXES, POLICY_HELP, output_file, seed
 from conav_drake.world.config import SCENARIO_HELP
 
 
@@ -25,17 +25,17 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--policy", help=POLICY_HELP)
     parser.add_argument("--scenario", help=SCENARIO_HELP)
     parser.add_argument("--humans", type=int)
-    parser.add_argument("--seed", type=int, help="first episode's seed")
+    parser.add_argument("--seed", type=seed, help="first episode's seed")
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--filter", dest="filter", action="store_true", default=None, help="OSQP safety filter on")
     parser.add_argument("--no-filter", dest="filter", action="store_false", help="OSQP safety filter off")
     parser.add_argument("--stop", dest="stop", action="store_true", default=None, help="safety stop on")
     parser.add_argument("--no-stop", dest="stop", action="store_false", help="safety stop off")
     parser.add_argument("--perception", choices=("ekf", "ground_truth"))
-    parser.add_argument("--html", type=Path, default=Path("out/simulate.html"), help="Meshcat replay (first episode)")
+    parser.add_argument("--html", type=output_file(".html"), default=Path("out/simulate.html"), help="Meshcat replay (first episode)")
     parser.add_argument("--no-html", action="store_true", help="skip the Meshcat replay")
-    parser.add_argument("--plot", type=Path, default=Path("out/simulate.png"), help="top-down plot (first episode)")
-    parser.add_argument("--json", type=Path, help="write the episodes and metrics as JSON")
+    parser.add_argument("--plot", type=output_file(*PLOT_SUFFIXES), default=Path("out/simulate.png"), help="top-down plot (first episode)")
+    parser.add_argument("--json", type=output_file(), help="write the episodes and metrics as JSON")
     parser.set_defaults(func=run)
 
 

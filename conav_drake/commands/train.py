@@ -7,7 +7,7 @@ import dataclasses
 import platform as host
 from pathlib import Path
 
-from conav_drake.commands import optional_yes
+from conav_drake.commands import optional_yes, output_dir, seed
 from conav_drake.config import ConfigError
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
@@ -42,14 +42,14 @@ def add_parser(subparsers) -> None:
                         help="where V1/V2's patient edge goes: the attention only (default, the paper's) or also "
                         "straight into the node RNN (NetworkConfig.patient_path)")
     parser.add_argument("--steps", type=int, required=True, help="environment steps to train for")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--out", type=output_dir, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     start = parser.add_mutually_exclusive_group()
     start.add_argument("--init", type=Path, help="start from this policy checkpoint's weights (a curriculum stage)")
     start.add_argument("--warm-start", type=Path, metavar="CHECKPOINT",
                        help="start from another architecture's checkpoint wherever the two agree, e.g. V2 from "
                        "a V1: new inputs get zero weights, new edges a fresh initialisation (checkpoint.warm_start)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--learning-rate", type=float, default=3e-4)
     parser.add_argument("--epochs", type=int, default=5, help="PPO epochs per update")

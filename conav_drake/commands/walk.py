@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from conav_drake.commands import PLOT_SUFFIXES, output_file
+
 
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -18,8 +20,8 @@ def add_parser(subparsers) -> None:
         ),
     )
     parser.add_argument("--config", type=Path, help="ScriptedWalkConfig YAML (defaults built in)")
-    parser.add_argument("--json", type=Path, help="write the metrics as JSON to this path")
-    parser.add_argument("--plot", type=Path, default=Path("out/walk.png"), help="top-down trajectory plot (PNG)")
+    parser.add_argument("--json", type=output_file(), help="write the metrics as JSON to this path")
+    parser.add_argument("--plot", type=output_file(*PLOT_SUFFIXES), default=Path("out/walk.png"), help="top-down trajectory plot (PNG)")
     parser.set_defaults(func=run)
 
 

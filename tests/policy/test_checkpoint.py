@@ -155,3 +155,30 @@ def test_warm_start_refuses_what_does_not_fit(tmp_path):
     (tmp_path / "junk.safetensors").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="not a readable safetensors file"):
         warm_start(CoNavNetwork(NetworkConfig(variant="v1")), tmp_path / "junk.safetensors")
+
+
+def test_weights_that_do_not_fit_or_are_not_finite_are_named(tmp_path):
+    from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
+
+    good = tmp_path / "good.safetensors"
+    save_policy(good, CoNavNetwork(NetworkConfig(variant="dsrnn")))
+    with safe_open(str(good), framework="pt") as handle:
+        metadata = handle.metadata()  # the good file's architecture, with other tensors below
+    state = load_file(str(good))
+    name = next(iter(state))
+
+    def saved(path_name, tensors):
+        path = tmp_path / path_name
+        save_file(tensors, str(path), metadata=metadata)
+        return path
+
+    missing = saved("missing.safetensors", {k: v for k, v in state.items() if k != name})
+    with pytest.raises(CheckpointError, match=rf"do not fit the dsrnn architecture: missing: {name}$"):
+        load_policy(missing)
+    misshapen = saved("misshapen.safetensors", {**state, name: torch.zeros(3)})
+    with pytest.raises(CheckpointError, match=rf"misshapen: {name} \(3,\) \(expected"):
+        load_policy(misshapen)
+    nan = saved("nan.safetensors", {**state, name: torch.full_like(state[name], float("nan"))})
+    with pytest.raises(CheckpointError, match=rf"non-finite weights \(NaN or inf\) in {name}$"):
+        load_policy(nan)

@@ -529,7 +529,7 @@ def test_episodes_can_go_on_after_a_contact_loss_for_the_papers_counting(tmp_pat
 
     parser = argparse.ArgumentParser()
     evaluate.add_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["evaluate", "--engine", "drake", *argv, "--contact-loss", "continues"])
+    args = parser.parse_args(["evaluate", "--engine", "drake", *argv[:-2], "--contact-loss", "continues"])
     with pytest.raises(ConfigError, match="--base and --contact-loss apply to --engine fast only"):
         args.func(args)
 

@@ -1,0 +1,38 @@
+"""Bad seeds and output paths are refused by argparse, before any work is done."""
+
+import pytest
+
+from conav_drake.cli import main
+
+
+@pytest.fixture
+def paths(tmp_path):
+    (tmp_path / "a_file").write_text("")
+    (tmp_path / "a_dir.json").mkdir()
+    return tmp_path
+
+
+CASES = [
+    (["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--seed", "-1"],
+     "argument --seed: must be an integer >= 0, got '-1'"),
+    (["train", "--model", "v1", "--out", "{tmp}/run", "--seed", "x"], "argument --seed: must be an integer >= 0, got 'x'"),
+    (["reproduce", "--table", "1", "--seed", "-3"], "argument --seed: must be an integer >= 0, got '-3'"),
+    (["simulate", "--seed", "-2"], "argument --seed: must be an integer >= 0, got '-2'"),
+    (["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--json", "{tmp}/a_dir.json"],
+     "argument --json: {tmp}/a_dir.json is a directory, not a file"),
+    (["reproduce", "--table", "2", "--markdown", "{tmp}/a_dir.json"], "argument --markdown: {tmp}/a_dir.json is a directory"),
+    (["simulate", "--plot", "{tmp}/plot.txt"], "argument --plot: must end in one of ['.png', '.svg', '.pdf'], got"),
+    (["simulate", "--html", "{tmp}/replay.htm"], "argument --html: must end in one of ['.html'], got"),
+    (["walk", "--plot", "{tmp}/walk.jpeg"], "argument --plot: must end in one of ['.png', '.svg', '.pdf']"),
+    (["train", "--model", "v1", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
+    (["ablate", "--output-dir", "{tmp}/a_file"], "argument --output-dir: {tmp}/a_file is a file, not a directory"),
+    (["diagram", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
+]
+
+
+@pytest.mark.parametrize(("argv", "message"), CASES, ids=[" ".join(a[:1] + a[-2:]) for a, _ in CASES])
+def test_refused_before_any_work(paths, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_info:
+        main([arg.replace("{tmp}", str(paths)) for arg in argv])
+    assert exit_info.value.code == 2
+    assert message.replace("{tmp}", str(paths)) in capsys.readouterr().err
