@@ -114,6 +114,9 @@ def reproduce(
     unknown = [c for c in crowds if c not in CROWD_SETTINGS]
     if unknown:
         raise ConfigError(f"crowd: must be among {list(CROWD_SETTINGS)}, got {unknown}")
+    measured_here = sorted({model for model, _, _ in CELLS[table]})
+    if models is not None and not set(models) <= set(measured_here):
+        raise ConfigError(f"models: table {table} measures {measured_here}, got {sorted(set(models) - set(measured_here))}")
     cells = [c for c in CELLS[table] if models is None or c[0] in models]
     rows, skipped = [], []
     missing = set()

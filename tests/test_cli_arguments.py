@@ -27,6 +27,11 @@ CASES = [
     (["train", "--model", "v1", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
     (["ablate", "--output-dir", "{tmp}/a_file"], "argument --output-dir: {tmp}/a_file is a file, not a directory"),
     (["diagram", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
+    (["diagram", "--name", "../escaped"], "argument --name: must be a file name stem"),
+    (["diagram", "--name", ""], "argument --name: must be a file name stem"),
+    (["simulate", "--filter", "--no-filter"], "argument --no-filter: not allowed with argument --filter"),
+    (["simulate", "--no-stop", "--stop"], "argument --stop: not allowed with argument --no-stop"),
+    (["simulate", "--html", "{tmp}/r.html", "--no-html"], "argument --no-html: not allowed with argument --html"),
 ]
 
 

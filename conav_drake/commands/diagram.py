@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -10,6 +11,14 @@ from pathlib import Path
 from conav_drake.commands import output_dir
 
 DEFAULT_DIR = Path(__file__).resolve().parent.parent.parent / "diagrams"
+
+
+def file_stem(text: str) -> str:
+    """argparse type of --name: a plain file name stem, so the files land in --out."""
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", text):
+        raise argparse.ArgumentTypeError(f"must be a file name stem of letters, digits, '_', '.' and '-' "
+                                         f"not starting with '.' or '-', got {text!r}")
+    return text
 
 
 def add_parser(subparsers) -> None:
@@ -21,7 +30,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML (defaults built in)")
     parser.add_argument("--out", type=output_dir, default=DEFAULT_DIR, help="output directory")
-    parser.add_argument("--name", default="conav_diagram", help="file name stem")
+    parser.add_argument("--name", type=file_stem, default="conav_diagram", help="file name stem (letters, digits, _ . -)")
     parser.set_defaults(func=run)
 
 

@@ -53,9 +53,9 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--learning-rate", type=float, default=3e-4)
     parser.add_argument("--epochs", type=int, default=5, help="PPO epochs per update")
-    parser.add_argument("--entropy-coef", type=float, default=0.0,
+    parser.add_argument("--entropy-coef", type=float,
                         help="weight of PPO's entropy bonus (DS-RNN's default 0.0; the policy's log-std is a "
-                             "state-independent parameter, so the bonus acts on it alone)")
+                             "state-independent parameter, so the bonus acts on it alone; PPO only)")
     parser.add_argument("--checkpoint-minutes", type=float, default=5.0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--keep-checkpoints", action="store_true",
@@ -108,6 +108,8 @@ def training_scenario(args):
         # log would count success the paper's way: an evaluation setting only.
         raise ConfigError("reward.contact_loss_ends_episode: false is for evaluation (conav evaluate "
                           "--contact-loss continues); train with true")
+    if args.model == "dsrnn" and optional_yes(args.patient_offset):
+        raise ConfigError("--patient-offset: variant 'dsrnn' has no patient edge to read it")
     if args.humans_min is not None:
         if args.humans is None:
             raise ConfigError("--humans-min needs --humans (the largest count)")
@@ -130,16 +132,25 @@ def run(args: argparse.Namespace) -> int:
     if args.steps <= 0:
         raise ConfigError(f"--steps: must be > 0, got {args.steps}")
     scenario = training_scenario(args)
-    config = PPOConfig(
-        num_envs=args.num_envs,
-        learning_rate=args.learning_rate,
-        update_epochs=args.epochs,
-        entropy_coef=args.entropy_coef,
-        seed=args.seed,
-        torch_threads=args.threads,
-        checkpoint_every_s=60.0 * args.checkpoint_minutes,
-        keep_checkpoints=args.keep_checkpoints,
-    )
+    if args.imitate and args.entropy_coef is not None:
+        raise ConfigError("--entropy-coef: applies to PPO only (--imitate trains on the teacher's actions)")
+    # PPOConfig's field for each option, so an error names the option typed.
+    ppo_flags = {"num_envs": "--num-envs", "learning_rate": "--learning-rate", "update_epochs": "--epochs",
+                 "entropy_coef": "--entropy-coef", "torch_threads": "--threads", "checkpoint_every_s": "--checkpoint-minutes"}
+    try:
+        config = PPOConfig(
+            num_envs=args.num_envs,
+            learning_rate=args.learning_rate,
+            update_epochs=args.epochs,
+            entropy_coef=0.0 if args.entropy_coef is None else args.entropy_coef,
+            seed=args.seed,
+            torch_threads=args.threads,
+            checkpoint_every_s=60.0 * args.checkpoint_minutes,
+            keep_checkpoints=args.keep_checkpoints,
+        )
+    except ConfigError as error:
+        field = str(error).split(":", 1)[0]
+        raise ConfigError(f"{ppo_flags.get(field, field)}: {error}") from None
     torch.manual_seed(args.seed)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
     if args.filter or args.stop:
@@ -197,7 +208,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
     if args.resume and trainer.resume():
+        if trainer.update > trainer.num_updates:
+            raise ConfigError(f"--steps {args.steps:,}: the run in {args.out} has already trained "
+                              f"{trainer.global_step:,} env steps; pass a larger --steps to continue it")
         print(f"resumed from {trainer.resume_path} at update {trainer.update}/{trainer.num_updates}")
+        if args.init is not None or args.warm_start is not None:
+            print("note: --init / --warm-start only start a fresh run; the resumed run's weights are its checkpoint's")
         if trainer.step_budget_note:
             print(trainer.step_budget_note)
     elif (args.out / "trainer_state.pt").exists():

@@ -120,19 +120,30 @@ class AblationConfig:
                 raise ConfigError(f"checkpoints: {name!r} is not one of {list(LEARNED)}")
             if not str(path).endswith(".safetensors"):
                 raise ConfigError(f"checkpoints.{name}: must be a .safetensors policy checkpoint, got {path!r}")
+            if name not in self.policies:
+                raise ConfigError(f"checkpoints.{name}: {name!r} is not in policies {list(self.policies)}, so it would "
+                                  "not run; add it there or drop the checkpoint")
 
     def checkpoint_of(self, policy: str) -> Path:
         """The checkpoint the learned `policy` runs: the one `checkpoints` names, else the shipped model."""
         return Path(self.checkpoints[policy]) if policy in self.checkpoints else shipped_checkpoint(policy)
 
     def check_checkpoints(self) -> None:
-        """Raises ConfigError for a learned policy in `policies` whose checkpoint file is missing."""
+        """Raises ConfigError for a learned policy in `policies` whose checkpoint file is missing, or
+        whose named checkpoint is another network variant than the shipped model it stands for."""
+        from conav_drake.policy.runner import policy_variant
+
         for name in self.policies:
             if name in LEARNED and not self.checkpoint_of(name).is_file():
                 raise ConfigError(
                     f"policies: the checkpoint for {name!r} does not exist yet ({self.checkpoint_of(name)}); "
                     f"train it (conav train) or remove {name!r} from policies"
                 )
+        for name, path in self.checkpoints.items():
+            found, shipped = policy_variant(path), policy_variant(name)
+            if found != shipped:
+                raise ConfigError(f"checkpoints.{name}: {path} is a {found} network, not the {shipped} that "
+                                  f"{name!r} is; its results would carry the wrong label")
 
     def check_scenarios(self) -> None:
         """Raises ConfigError where a filter variant or the MPC would let the robot into a scenario's

@@ -60,6 +60,7 @@ class PPOConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{name}: must be a positive integer, got {value!r}")
+        check_range("num_envs", self.num_envs, 1, 4096)  # each env is a whole world episode in memory
         if self.num_envs % self.num_minibatches:
             raise ConfigError(f"num_envs: must be a multiple of num_minibatches ({self.num_minibatches}), "
                               f"got {self.num_envs}")

@@ -49,6 +49,11 @@ def test_learned_arms_run_the_shipped_models_from_any_directory(tmp_path, monkey
         from_dict(AblationConfig, {**TINY, "checkpoints": {"orca": "x.safetensors"}})
     with pytest.raises(ConfigError, match=r"checkpoints.v1: must be a .safetensors policy checkpoint, got 'v1.md'"):
         from_dict(AblationConfig, {**TINY, "checkpoints": {"v1": "v1.md"}})
+    with pytest.raises(ConfigError, match=r"checkpoints.dsrnn: 'dsrnn' is not in policies \['straight'\]"):
+        from_dict(AblationConfig, {**TINY, "checkpoints": {"dsrnn": "mine.safetensors"}})
+    mislabelled = from_dict(AblationConfig, {**TINY, "policies": ["v1"], "checkpoints": {"v1": str(shipped_checkpoint("v2"))}})
+    with pytest.raises(ConfigError, match=r"checkpoints.v1: .*v2.safetensors is a v2 network, not the v1 that 'v1' is"):
+        mislabelled.check_checkpoints()
     shipped = from_dict(AblationConfig, {**TINY, "policies": ["v1"]})
     assert run_cell(shipped, Cell("circle_crossing", 3, "v1", "osqp", "on", 1))["episodes"] == 1  # from tmp_path
 

@@ -132,6 +132,16 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
         assert message in capsys.readouterr().err
     assert main([*run, "--steps", "128", "--resume"]) == 0  # a larger budget continues, with a note
     assert "the learning rate's linear decay now spans the new budget" in capsys.readouterr().out
+    assert main([*run, "--steps", "64", "--resume"]) == 2  # a smaller one than already trained does not
+    assert "--steps 64: the run in" in capsys.readouterr().err
+    for flags, message in ((["--epochs", "0"], "--epochs: update_epochs: must be a positive integer, got 0"),
+                           (["--checkpoint-minutes", "-1"], "--checkpoint-minutes: checkpoint_every_s: must be > 0"),
+                           (["--num-envs", "100000"], "--num-envs: num_envs: must be in [1, 4096], got 100000"),
+                           (["--imitate", "guide", "--entropy-coef", "0.01"], "--entropy-coef: applies to PPO only"),
+                           (["--model", "dsrnn", "--patient-offset", "yes"],
+                            "--patient-offset: variant 'dsrnn' has no patient edge")):
+        assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", *flags]) == 2, flags
+        assert message in capsys.readouterr().err
 
     from conav_drake.policy.checkpoint import read_metadata
 

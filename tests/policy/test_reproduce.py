@@ -44,6 +44,8 @@ def test_cli_writes_json_and_markdown(tmp_path):
 def test_unknown_crowd_setting_is_a_clear_error():
     with pytest.raises(ConfigError, match="crowd: must be among"):
         reproduce(1, episodes=1, models=("v1",), crowds=("polite",), progress=False)
+    with pytest.raises(ConfigError, match=r"models: table 2 measures \['v1', 'v2'\], got \['dsrnn'\]"):
+        reproduce(2, episodes=1, models=("dsrnn",), progress=False)
 
 
 def test_table_two_measures_the_furnished_ward():
