@@ -178,3 +178,23 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
 def dump_yaml(config: Any, path: str | Path) -> None:
     """Writes a config dataclass as YAML that `load_yaml` reads back to an equal config."""
     Path(path).write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+
+
+def first_difference(saved, given, path: str = ""):
+    """(dotted path, saved value, given value) of the first leaf where two settings trees differ, or None.
+
+    A setting the saved run did not record is not compared: the state predates the setting, which
+    then did not exist, so the run had what is now its default."""
+    if isinstance(saved, dict) and isinstance(given, dict):
+        for key in sorted(saved, key=str):
+            found = first_difference(saved.get(key), given.get(key), f"{path}.{key}" if path else str(key))
+            if found:
+                return found
+        return None
+    if isinstance(saved, (list, tuple)) and isinstance(given, (list, tuple)) and len(saved) == len(given):
+        for index, (a, b) in enumerate(zip(saved, given)):
+            found = first_difference(a, b, f"{path}[{index}]")
+            if found:
+                return found
+        return None
+    return None if saved == given else (path, saved, given)

@@ -9,6 +9,7 @@ contact geometry end to end; the closed loop (perception, policy, safety filter)
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -50,10 +51,17 @@ class ScriptedWalkConfig:
         check_positive("max_speed_mps", self.max_speed_mps)
         check_positive("max_acceleration_mps2", self.max_acceleration_mps2)
         check_positive("cadence_steps_per_min", self.cadence_steps_per_min)
-        check_positive("time_step_s", self.time_step_s)
+        # The plant's step: at most half the base's velocity response (0.05 s), or the PD-driven
+        # joints no longer follow the profile (at 5 s the base ended 3 m from its goal).
+        check_range("time_step_s", self.time_step_s, 1e-4, platform.BASE_VELOCITY_TIME_CONSTANT_S / 2)
         check_range("settle_time_s", self.settle_time_s, low=0.0)
         if len(self.waypoints) < 2:
             raise ConfigError(f"waypoints: need at least 2 waypoints, got {len(self.waypoints)}")
+        for i, point in enumerate(self.waypoints):
+            if len(point) != 2 or not all(math.isfinite(v) for v in point):
+                raise ConfigError(f"waypoints[{i}]: must be a finite (x, y) pair, got {point!r}")
+            if i and tuple(point) == tuple(self.waypoints[i - 1]):
+                raise ConfigError(f"waypoints[{i}]: repeats waypoints[{i - 1}] {point!r}; consecutive waypoints must differ")
 
 
 @dataclasses.dataclass

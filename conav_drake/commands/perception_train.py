@@ -62,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         if args.steps < 0:
             raise ConfigError(f"--steps: must be >= 0, got {args.steps}")
         config = dataclasses.replace(config, steps=args.steps)
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ConfigError(f"--stop-after: must be >= 1 (steps to run now), got {args.stop_after}")
     command = "conav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     if args.detector == "classical":
         path = args.weights or DEFAULT_CLASSICAL

@@ -71,6 +71,8 @@ class EvalConfig:
         check_range("occlusion_episodes", self.occlusion_episodes, 1, None)
         check_range("occlusion_start_s", self.occlusion_start_s, 1.0, None)
         check_range("occlusion_duration_s", self.occlusion_duration_s, 0.1, None)
+        for axis, std in zip(("x", "y", "yaw"), self.odometry_noise_std):
+            check_range(f"odometry_noise_std ({axis})", std, 0.0, 1.0)
 
 
 def ground_truth_legs(episodes: Episodes) -> list[np.ndarray]:

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
-from conav_drake.config import ConfigError, check_positive, check_range, to_dict
+from conav_drake.config import ConfigError, check_positive, check_range, first_difference, to_dict
 from conav_drake.perception.grid import scans_to_grid
 from conav_drake.perception.synthetic import SceneConfig, flatten_frames, leg_label_images, simulate_episodes
 from conav_drake.perception.unet import UNet, UNetConfig, save_unet
@@ -98,14 +98,26 @@ def _batch(images, labels, rng: np.random.Generator, size: int):
     return torch.from_numpy(np.ascontiguousarray(x[:, None])), torch.from_numpy(np.ascontiguousarray(y))
 
 
-def _load_checkpoint(path: Path, model: UNet, optimizer) -> tuple[int, float]:
+def _resumable_settings(config: TrainConfig) -> dict:
+    """What a resumed run must share with the saved one: everything but the step budget."""
+    return {key: value for key, value in to_dict(config).items() if key != "steps"}
+
+
+def _load_checkpoint(path: Path, model: UNet, optimizer, config: TrainConfig) -> tuple[int, float]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
-        return int(state["step"]), float(state["train_seconds"])
+        step, seconds = int(state["step"]), float(state["train_seconds"])
     except (pickle.UnpicklingError, RuntimeError, KeyError, TypeError, ValueError, EOFError, OSError) as error:
         raise ConfigError(f"{path}: not a checkpoint of this model ({type(error).__name__}: {error})") from None
+    # A checkpoint written before settings were saved has none to compare.
+    difference = first_difference(state.get("settings", {}), _resumable_settings(config))
+    if difference:
+        field, saved, given = difference
+        raise ConfigError(f"--resume: the run in {path} was started with {field} = {saved!r}, not {given!r}; "
+                          "resume it with the same settings (only steps may change)")
+    return step, seconds
 
 
 def train_unet(
@@ -132,7 +144,7 @@ def train_unet(
     scheduler_steps = max(1, config.steps)
     start_step, previous_seconds = 0, 0.0
     if resume and checkpoint_path.is_file():
-        start_step, previous_seconds = _load_checkpoint(checkpoint_path, model, optimizer)
+        start_step, previous_seconds = _load_checkpoint(checkpoint_path, model, optimizer, config)
     elif resume:
         print(f"no checkpoint at {checkpoint_path}; starting from step 0")
 
@@ -166,7 +178,7 @@ def train_unet(
         temporary = checkpoint_path.with_suffix(".tmp")
         seconds = previous_seconds + time.time() - started
         torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
-                    "train_seconds": seconds}, temporary)
+                    "train_seconds": seconds, "settings": _resumable_settings(config)}, temporary)
         temporary.replace(checkpoint_path)  # atomic: a crash never leaves half a checkpoint
 
     model.train()

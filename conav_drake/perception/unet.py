@@ -169,7 +169,10 @@ def load_unet(path: str | Path) -> tuple[UNet, dict]:
     if not path.is_file():
         raise ConfigError(f"U-Net weights not found: {path}")
     info = read_json(info_path, "U-Net architecture file (written next to the weights)")
-    config = from_dict(UNetConfig, info.get("architecture"), _path=f"{info_path}: architecture")
+    if "architecture" not in info:
+        raise ConfigError(f"{info_path}: no 'architecture' (written by save_unet beside the weights); "
+                          f"its fields are {sorted(info)}")
+    config = from_dict(UNetConfig, info["architecture"], _path=f"{info_path}: architecture")
     try:
         state = load_file(str(path))
     except (SafetensorError, OSError, ValueError) as error:

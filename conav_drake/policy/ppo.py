@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from conav_drake.config import ConfigError, check_positive, check_range, to_dict
+from conav_drake.config import ConfigError, check_positive, check_range, first_difference, to_dict
 from conav_drake.policy.checkpoint import save_policy
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig, reset_hidden
 from conav_drake.policy.ppo_math import compute_gae, gaussian_entropy, gaussian_log_prob, ppo_loss
@@ -70,26 +70,6 @@ class PPOConfig:
         check_positive("clip_coef", self.clip_coef)
         check_range("entropy_coef", self.entropy_coef, 0.0, 1.0)
         check_positive("checkpoint_every_s", self.checkpoint_every_s)
-
-
-def _first_difference(saved, given, path: str = ""):
-    """(dotted path, saved value, given value) of the first leaf where two settings trees differ, or None.
-
-    A setting the saved run did not record is not compared: the state predates the setting, which
-    then did not exist, so the run had what is now its default."""
-    if isinstance(saved, dict) and isinstance(given, dict):
-        for key in sorted(saved, key=str):
-            found = _first_difference(saved.get(key), given.get(key), f"{path}.{key}" if path else str(key))
-            if found:
-                return found
-        return None
-    if isinstance(saved, (list, tuple)) and isinstance(given, (list, tuple)) and len(saved) == len(given):
-        for index, (a, b) in enumerate(zip(saved, given)):
-            found = _first_difference(a, b, f"{path}[{index}]")
-            if found:
-                return found
-        return None
-    return None if saved == given else (path, saved, given)
 
 
 def to_torch(obs: dict[str, np.ndarray], keys) -> dict[str, torch.Tensor]:
@@ -325,7 +305,7 @@ class PPOTrainer:
             raise ConfigError(f"{self.resume_path}: cannot resume from a corrupt trainer state "
                               f"({type(error).__name__}: {error})") from None
         if "settings" in state:  # trainer states before session 10 did not record them
-            difference = _first_difference(state["settings"], self.run_settings())
+            difference = first_difference(state["settings"], self.run_settings())
             if difference:
                 path, saved, given = difference
                 raise ConfigError(f"--resume: the run in {self.out_dir} was started with {path} = {saved!r}, "

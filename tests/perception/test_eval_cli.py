@@ -2,7 +2,11 @@
 
 import json
 
+import pytest
+
 from conav_drake import cli
+from conav_drake.config import ConfigError
+from conav_drake.perception.unet import UNet, UNetConfig, load_unet, save_unet
 
 
 def test_perception_eval_writes_json_table_and_plot(tmp_path):
@@ -26,3 +30,17 @@ def test_bad_config_is_one_line_error(tmp_path, capsys):
     config.write_text("episodes: 0\n")
     assert cli.main(["perception-eval", "--json", str(tmp_path / "x.json"), "--config", str(config)]) == 2
     assert "episodes" in capsys.readouterr().err
+
+
+def test_negative_odometry_noise_and_an_architecture_file_without_one_are_named(tmp_path, capsys):
+    config = tmp_path / "eval.yaml"
+    config.write_text("odometry_noise_std: [0.005, -0.1, 0.005]\n")
+    assert cli.main(["perception-eval", "--json", str(tmp_path / "x.json"), "--config", str(config)]) == 2
+    assert "odometry_noise_std (y): must be in [0.0, 1.0], got -0.1" in capsys.readouterr().err
+    weights = tmp_path / "unet.safetensors"
+    save_unet(UNet(UNetConfig(base_channels=4, depth=2)), weights, {})
+    weights.with_suffix(".json").write_text(json.dumps({"training": {}}))
+    with pytest.raises(ConfigError, match=r"unet.json: no 'architecture' .*its fields are \['training'\]"):
+        load_unet(weights)
+    assert cli.main(["perception-train", "--stop-after", "-3", "--weights", str(tmp_path / "w.safetensors")]) == 2
+    assert "--stop-after: must be >= 1" in capsys.readouterr().err

@@ -53,3 +53,14 @@ def test_a_corrupt_checkpoint_is_reported(tmp_path):
     (tmp_path / "run.pt").write_bytes(b"garbage")
     with pytest.raises(ConfigError, match="not a checkpoint"):
         train(tmp_path, 5, resume=True)
+
+
+def test_resuming_with_other_settings_is_refused(tmp_path):
+    import dataclasses
+
+    train(tmp_path, 10, stop_after=5)
+    changed = dataclasses.replace(tiny_config(10), batch_size=4)
+    with pytest.raises(ConfigError, match=r"--resume: the run in .*run.pt was started with batch_size = 8, not 4"):
+        train_unet(changed, weights_path=tmp_path / "run.safetensors", checkpoint_path=tmp_path / "run.pt",
+                   log_path=tmp_path / "run.csv", resume=True, show_progress=False)
+    assert train(tmp_path, 15, resume=True)["training"]["resumed_from_step"] == 5  # a longer budget continues
