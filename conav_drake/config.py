@@ -62,7 +62,9 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
     if origin is Literal:
         choices = get_args(tp)
         if value not in choices:
-            raise ConfigError(f"{path}: must be one of {list(choices)}, got {value!r}")
+            # YAML 1.1 reads unquoted off/on/yes/no as booleans.
+            hint = " (YAML reads an unquoted off, on, yes or no as a boolean: quote it)" if isinstance(value, bool) else ""
+            raise ConfigError(f"{path}: must be one of {list(choices)}, got {value!r}{hint}")
         return value
     if origin in (typing.Union, types.UnionType):
         options = get_args(tp)

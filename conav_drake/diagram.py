@@ -214,6 +214,19 @@ def _check_policy_name(policy: str) -> None:
         raise unknown_policy_error(policy)
 
 
+def _scalar_type_problem(default, value) -> str | None:
+    """Where a YAML value cannot be a number or flag field's (whose default shows its type), in
+    words: Drake's loader says "could not convert string to float" without naming the field.
+    None is left to the loader, since some numbers are optional."""
+    if value is None:
+        return None
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
+    if isinstance(default, (int, float)) and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        return f"must be a number, got {value!r}"
+    return None
+
+
 def _yaml_problem(path: Path) -> str | None:
     """What makes a config YAML unreadable as a CoNavDiagramConfig, in words, or None: not YAML,
     not a mapping, a field its section lacks (Drake's loader names the field but not where it
@@ -242,7 +255,11 @@ def _yaml_problem(path: Path) -> str | None:
         for key, value in mapping.items():
             if key not in names:
                 return f"{prefix}{key}: not a field of {schema.__name__}; the fields are {names}"
-            nested = type(getattr(schema(), key))
+            default = getattr(schema(), key)
+            problem = _scalar_type_problem(default, value)
+            if problem:
+                return f"{prefix}{key}: {problem}"
+            nested = type(default)
             if field_names(nested):
                 found = first_problem(value, nested, f"{prefix}{key}.")
                 if found:

@@ -27,6 +27,8 @@ CASES = [
     (["train", "--model", "v1", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
     (["ablate", "--output-dir", "{tmp}/a_file"], "argument --output-dir: {tmp}/a_file is a file, not a directory"),
     (["diagram", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
+    (["ablate", "--ray", ""], "argument --ray: must be 'local', 'auto', HOST:PORT or ray://HOST:PORT, got ''"),
+    (["ablate", "--ray", "http://x"], "argument --ray: must be 'local', 'auto', HOST:PORT"),
     (["diagram", "--name", "../escaped"], "argument --name: must be a file name stem"),
     (["diagram", "--name", ""], "argument --name: must be a file name stem"),
     (["simulate", "--filter", "--no-filter"], "argument --no-filter: not allowed with argument --filter"),

@@ -39,6 +39,7 @@ def test_defaults_and_conversion():
         ({"count": 1.5}, "count: must be an integer"),
         ({"count": True}, "count: must be an integer"),
         ({"inner": {"mode": "gazebo"}}, "inner.mode: must be one of ['fast', 'drake'], got 'gazebo'"),
+        ({"inner": {"mode": False}}, "got False (YAML reads an unquoted off, on, yes or no as a boolean: quote it)"),
         ({"inner": {"gain": -1}}, "inner.gain: must be > 0"),
         ({"inner": {"speed": 1}}, "inner: unknown field(s) ['speed']"),
         ({"points": [[1, 2, 3]]}, "points[0]: must have 2 entries"),

@@ -57,6 +57,8 @@ def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_err
         ("- 1\n", r"the file: must be a mapping of CoNavDiagramConfig fields"),
         ("1: 2\n", r"1: not a field of CoNavDiagramConfig"),
         ("# nothing\n", r"is empty"),
+        ("filter_contact_margin_m: wide\n", r"filter_contact_margin_m: must be a number, got 'wide'"),
+        ("plant:\n  time_step: true\n", r"plant.time_step: must be a number, got True"),
     ):
         path.write_text(text)
         with pytest.raises(ConfigError, match=message):

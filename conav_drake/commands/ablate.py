@@ -9,11 +9,19 @@ the same results for the same seeds.
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 from conav_drake.commands import output_dir
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "ablation" / "default.yaml"
+
+
+def ray_address(text: str) -> str:
+    """argparse type of --ray: 'local', 'auto', HOST:PORT or ray://HOST:PORT (Ray's own forms)."""
+    if text in ("local", "auto") or re.fullmatch(r"(ray://)?[A-Za-z0-9_.-]+:\d{1,5}", text):
+        return text
+    raise argparse.ArgumentTypeError(f"must be 'local', 'auto', HOST:PORT or ray://HOST:PORT, got {text!r}")
 
 
 def add_parser(subparsers) -> None:
@@ -31,8 +39,9 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--output-dir", type=output_dir, default=None, help="overrides output_dir of the config")
     parser.add_argument("--episodes", type=int, default=None, help="overrides episodes (every policy)")
     parser.add_argument("--workers", type=int, default=None, help="overrides workers (Ray local: CPUs)")
-    parser.add_argument("--ray", default=None, metavar="ADDRESS",
-                        help="run the cells as Ray tasks: 'local' starts a private Ray instance, else a cluster address")
+    parser.add_argument("--ray", type=ray_address, default=None, metavar="ADDRESS",
+                        help="run the cells as Ray tasks: 'local' starts a private Ray instance, else a cluster "
+                             "address HOST:PORT (or 'auto', or ray://HOST:PORT)")
     parser.set_defaults(func=run)
 
 

@@ -12,6 +12,13 @@ from conav_drake.config import ConfigError
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
 
+def checkpoint_argument(text: str) -> Path:
+    """A checkpoint option's value: a shipped model's name, else a path."""
+    from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
+
+    return shipped_checkpoint(text) if text in SHIPPED_MODELS else Path(text)
+
+
 def add_parser(subparsers) -> None:
     parser = subparsers.add_parser(
         "train",
@@ -45,10 +52,13 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--out", type=output_dir, required=True, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     start = parser.add_mutually_exclusive_group()
-    start.add_argument("--init", type=Path, help="start from this policy checkpoint's weights (a curriculum stage)")
-    start.add_argument("--warm-start", type=Path, metavar="CHECKPOINT",
+    start.add_argument("--init", type=checkpoint_argument,
+                       help="start from this policy checkpoint's weights, a .safetensors path or a shipped model "
+                            "(v1, v2, dsrnn, v1_deploy, v1_offset; a curriculum stage)")
+    start.add_argument("--warm-start", type=checkpoint_argument, metavar="CHECKPOINT",
                        help="start from another architecture's checkpoint wherever the two agree, e.g. V2 from "
-                       "a V1: new inputs get zero weights, new edges a fresh initialisation (checkpoint.warm_start)")
+                       "a V1: new inputs get zero weights, new edges a fresh initialisation (checkpoint.warm_start); "
+                       "a .safetensors path or a shipped model")
     parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--learning-rate", type=float, default=3e-4)

@@ -103,8 +103,8 @@ class AblationConfig:
             raise ConfigError("stops and humans: must not be empty")
         if "off" in self.filter_variants:
             raise ConfigError("filter_variants: 'off' is reserved for the unfiltered arm")
-        for count in self.humans:
-            check_range("humans[]", count, 0, 500)
+        for i, count in enumerate(self.humans):
+            check_range(f"humans[{i}]", count, 0, 500)
         check_range("episodes", self.episodes, 1, 10**7)
         for name, count in self.episodes_per_policy.items():
             if name not in POLICIES:
