@@ -171,6 +171,8 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         raise ConfigError(f"{path}: not valid YAML: {error}") from None
+    if data is None:  # as the diagram's loader: an empty file is more likely a mistake than a wish for defaults
+        raise ConfigError(f"{path}: is empty: give at least one {cls.__name__} field, or leave the file out")
     try:
         return from_dict(cls, data)
     except ConfigError as error:

@@ -54,6 +54,13 @@ def test_errors_name_the_field(data, message):
     assert message in str(error.value)
 
 
+def test_an_empty_yaml_file_is_an_error(tmp_path):
+    path = tmp_path / "empty.yaml"
+    path.write_text("# nothing here\n")
+    with pytest.raises(ConfigError, match=r"empty.yaml: is empty: give at least one Outer field"):
+        load_yaml(Outer, path)
+
+
 def test_yaml_round_trip(tmp_path):
     config = from_dict(Outer, {"count": 7, "inner": {"mode": "drake"}})
     path = tmp_path / "c.yaml"
