@@ -214,17 +214,41 @@ def _check_policy_name(policy: str) -> None:
         raise unknown_policy_error(policy)
 
 
-def _scalar_type_problem(default, value) -> str | None:
-    """Where a YAML value cannot be a number or flag field's (whose default shows its type), in
-    words: Drake's loader says "could not convert string to float" without naming the field.
-    None is left to the loader, since some numbers are optional."""
-    if value is None:
+def _scalar_kind(schema, key: str, default) -> str | None:
+    """"flag" or "number" where a config field is one, else None: from a dataclass's type hints
+    (an optional field's default None shows no type), else from Drake's default value."""
+    import typing
+
+    if dataclasses.is_dataclass(schema):
+        try:
+            hint = typing.get_type_hints(schema).get(key)
+        except (NameError, TypeError):
+            hint = type(default)
+        options = set(typing.get_args(hint)) - {type(None)} if typing.get_args(hint) else {hint}
+    else:
+        options = {type(default)}
+    if options == {bool}:
+        return "flag"
+    return "number" if options and options <= {int, float} else None
+
+
+def _scalar_type_problem(kind: str | None, value) -> str | None:
+    """Where a YAML value cannot be a number or flag field's, in words: Drake's loader says "could
+    not convert string to float" without naming the field. None is left to the loader (optional
+    fields), and so is text Drake reads as a number ("1e-3": YAML 1.1 wants "1.0e-3")."""
+    if value is None or kind is None:
         return None
-    if isinstance(default, bool):
+    if kind == "flag":
         return None if isinstance(value, bool) else f"must be true or false, got {value!r}"
-    if isinstance(default, (int, float)) and (isinstance(value, bool) or not isinstance(value, (int, float))):
+    if isinstance(value, bool):
         return f"must be a number, got {value!r}"
-    return None
+    if isinstance(value, str):
+        try:
+            float(value)
+        except ValueError:
+            return f"must be a number, got {value!r}"
+        return None
+    return None if isinstance(value, (int, float)) else f"must be a number, got {value!r}"
 
 
 def _yaml_problem(path: Path) -> str | None:
@@ -256,7 +280,7 @@ def _yaml_problem(path: Path) -> str | None:
             if key not in names:
                 return f"{prefix}{key}: not a field of {schema.__name__}; the fields are {names}"
             default = getattr(schema(), key)
-            problem = _scalar_type_problem(default, value)
+            problem = _scalar_type_problem(_scalar_kind(schema, key, default), value)
             if problem:
                 return f"{prefix}{key}: {problem}"
             nested = type(default)

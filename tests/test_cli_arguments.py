@@ -21,9 +21,9 @@ CASES = [
     (["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--json", "{tmp}/a_dir.json"],
      "argument --json: {tmp}/a_dir.json is a directory, not a file"),
     (["reproduce", "--table", "2", "--markdown", "{tmp}/a_dir.json"], "argument --markdown: {tmp}/a_dir.json is a directory"),
-    (["simulate", "--plot", "{tmp}/plot.txt"], "argument --plot: must end in one of ['.png', '.svg', '.pdf'], got"),
+    (["simulate", "--plot", "{tmp}/plot.txt"], "argument --plot: must end in one of ['.png', '.svg', '.pdf', '.jpg'"),
     (["simulate", "--html", "{tmp}/replay.htm"], "argument --html: must end in one of ['.html'], got"),
-    (["walk", "--plot", "{tmp}/walk.jpeg"], "argument --plot: must end in one of ['.png', '.svg', '.pdf']"),
+    (["walk", "--plot", "{tmp}/walk.gif"], "argument --plot: must end in one of ['.png', '.svg', '.pdf'"),
     (["train", "--model", "v1", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
     (["ablate", "--output-dir", "{tmp}/a_file"], "argument --output-dir: {tmp}/a_file is a file, not a directory"),
     (["diagram", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
@@ -43,3 +43,15 @@ def test_refused_before_any_work(paths, capsys, argv, message):
         main([arg.replace("{tmp}", str(paths)) for arg in argv])
     assert exit_info.value.code == 2
     assert message.replace("{tmp}", str(paths)) in capsys.readouterr().err
+
+
+def test_every_plot_format_offered_is_one_matplotlib_writes():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from conav_drake.commands import PLOT_SUFFIXES
+
+    supported = plt.figure().canvas.get_supported_filetypes()
+    assert {suffix[1:] for suffix in PLOT_SUFFIXES} <= set(supported)

@@ -59,10 +59,15 @@ def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_err
         ("# nothing\n", r"is empty"),
         ("filter_contact_margin_m: wide\n", r"filter_contact_margin_m: must be a number, got 'wide'"),
         ("plant:\n  time_step: true\n", r"plant.time_step: must be a number, got True"),
+        ("humans: five\n", r"humans: must be a number, got 'five'"),  # an optional field
+        ("filter: maybe\n", r"filter: must be true or false, got 'maybe'"),
     ):
         path.write_text(text)
         with pytest.raises(ConfigError, match=message):
             load_diagram_config(path)
+    # YAML 1.1 reads 1e-3 as text; Drake's loader reads it as the number it is.
+    path.write_text("plant:\n  time_step: 1e-3\n")
+    assert load_diagram_config(path).plant.time_step == 1e-3
     # The table of allowed strings is Drake's own: each builds a plant.
     for name, allowed in PLANT_CHOICES.items():
         for value in allowed:

@@ -41,7 +41,8 @@ def output_file(*suffixes: str):
     return check
 
 
-PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+# The formats matplotlib writes here (its Agg, PDF, PS and SVG backends, Pillow's rasters).
+PLOT_SUFFIXES = (".png", ".svg", ".pdf", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
 
 
 def output_dir(text: str):

@@ -12,6 +12,14 @@ from conav_drake.config import ConfigError
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
 
+def flag_error(error: Exception, flags: dict[str, str], fallback: str | None = None) -> ConfigError:
+    """A config error ("field: problem") restated for the command-line flag that set the field."""
+    field, _, problem = str(error).partition(": ")
+    if field in flags:
+        return ConfigError(f"{flags[field]}: {problem}")
+    return ConfigError(f"{fallback}: {error}" if fallback else str(error))
+
+
 def checkpoint_argument(text: str) -> Path:
     """A checkpoint option's value: a shipped model's name, else a path."""
     from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
@@ -142,8 +150,10 @@ def run(args: argparse.Namespace) -> int:
     if args.steps <= 0:
         raise ConfigError(f"--steps: must be > 0, got {args.steps}")
     scenario = training_scenario(args)
-    if args.imitate and args.entropy_coef is not None:
+    if args.imitate and args.entropy_coef not in (None, 0.0):  # 0.0, PPO's default, is in recorded commands
         raise ConfigError("--entropy-coef: applies to PPO only (--imitate trains on the teacher's actions)")
+    if not args.checkpoint_minutes > 0:
+        raise ConfigError(f"--checkpoint-minutes: must be > 0, got {args.checkpoint_minutes}")
     # PPOConfig's field for each option, so an error names the option typed.
     ppo_flags = {"num_envs": "--num-envs", "learning_rate": "--learning-rate", "update_epochs": "--epochs",
                  "entropy_coef": "--entropy-coef", "torch_threads": "--threads", "checkpoint_every_s": "--checkpoint-minutes"}
@@ -159,8 +169,7 @@ def run(args: argparse.Namespace) -> int:
             keep_checkpoints=args.keep_checkpoints,
         )
     except ConfigError as error:
-        field = str(error).split(":", 1)[0]
-        raise ConfigError(f"{ppo_flags.get(field, field)}: {error}") from None
+        raise flag_error(error, ppo_flags) from None
     torch.manual_seed(args.seed)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
     if args.filter or args.stop:
@@ -212,9 +221,7 @@ def run(args: argparse.Namespace) -> int:
             imitation = ImitationConfig(teacher=args.imitate, **{flags[flag]: value for flag, value in given.items()})
             trainer = ImitationTrainer(env, network, config, args.steps, args.out, imitation=imitation, meta=meta)
         except ValueError as error:
-            field = str(error).split(":", 1)[0]
-            flag = next((f for f, name in flags.items() if name == field), "--imitate")
-            raise ConfigError(f"{flag}: {error}") from None
+            raise flag_error(error, {name: flag for flag, name in flags.items()}, "--imitate") from None
     else:
         trainer = PPOTrainer(env, network, config, total_steps=args.steps, out_dir=args.out, meta=meta)
     if args.resume and trainer.resume():

@@ -99,8 +99,9 @@ def _batch(images, labels, rng: np.random.Generator, size: int):
 
 
 def _resumable_settings(config: TrainConfig) -> dict:
-    """What a resumed run must share with the saved one: everything but the step budget."""
-    return {key: value for key, value in to_dict(config).items() if key != "steps"}
+    """What a resumed run must share with the saved one: everything but the step budget and how
+    often it logs and checkpoints, which do not change the weights."""
+    return {key: value for key, value in to_dict(config).items() if key not in ("steps", "log_every", "checkpoint_every")}
 
 
 def _load_checkpoint(path: Path, model: UNet, optimizer, config: TrainConfig) -> tuple[int, float]:

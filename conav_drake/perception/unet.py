@@ -20,6 +20,7 @@ from torch import nn
 
 from conav_drake.config import ConfigError, check_range, from_dict, to_dict
 from conav_drake.perception.files import read_json
+from conav_drake.weights import state_dict_problems
 
 
 @dataclass(frozen=True)
@@ -178,15 +179,10 @@ def load_unet(path: str | Path) -> tuple[UNet, dict]:
     except (SafetensorError, OSError, ValueError) as error:
         raise ConfigError(f"{path}: not a readable safetensors file: {error}") from None
     model = UNet(config)
-    expected = model.state_dict()
-    missing = sorted(set(expected) - set(state))
-    unexpected = sorted(set(state) - set(expected))
-    wrong = sorted(k for k in set(state) & set(expected) if state[k].shape != expected[k].shape)
-    if missing or unexpected or wrong:
-        raise ConfigError(
-            f"{path}: weights do not match the architecture {to_dict(config)} in {info_path.name}: "
-            f"missing {missing[:3]}, unexpected {unexpected[:3]}, wrong shape {wrong[:3]}"
-        )
+    problems = state_dict_problems(model, state)
+    if problems:
+        raise ConfigError(f"{path}: weights do not match the architecture {to_dict(config)} in {info_path.name}: "
+                          + "; ".join(problems))
     model.load_state_dict(state)
     model.eval()
     return model, info

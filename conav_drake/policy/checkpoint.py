@@ -18,6 +18,7 @@ from safetensors.torch import load_file, save_file
 
 from conav_drake.config import ConfigError, from_dict, to_dict
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig
+from conav_drake.weights import state_dict_problems
 
 FORMAT = "conav-drake-policy/1"
 
@@ -79,28 +80,15 @@ def load_policy(path: str | Path, expected: NetworkConfig | None = None) -> tupl
         state = load_file(str(path))
     except (SafetensorError, OSError) as error:
         raise CheckpointError(f"{path}: corrupt tensors ({error})") from None
-    misfits = _state_misfits(network, state)
-    if misfits:
-        raise CheckpointError(f"{path}: weights do not fit the {config.variant} architecture: {'; '.join(misfits)}")
-    non_finite = [name for name, tensor in state.items() if tensor.is_floating_point() and not bool(tensor.isfinite().all())]
-    if non_finite:
-        raise CheckpointError(f"{path}: non-finite weights (NaN or inf) in {', '.join(non_finite[:3])}"
-                              + (f" and {len(non_finite) - 3} more" if len(non_finite) > 3 else ""))
-    network.load_state_dict(state, strict=True)
+    problems = state_dict_problems(network, state)
+    if problems:
+        raise CheckpointError(f"{path}: weights do not fit the {config.variant} architecture: {'; '.join(problems)}")
+    try:
+        network.load_state_dict(state, strict=True)
+    except RuntimeError as error:  # anything the check above does not foresee
+        raise CheckpointError(f"{path}: weights do not load: {str(error).splitlines()[0]}") from None
     network.eval()
     return network, metadata
-
-
-def _state_misfits(network: CoNavNetwork, state: dict) -> list[str]:
-    """What keeps `state` from loading into `network`: missing, unexpected and misshapen tensors
-    (at most three of each, named)."""
-    shapes = {name: tuple(tensor.shape) for name, tensor in network.state_dict().items()}
-    missing = [name for name in shapes if name not in state]
-    unexpected = [name for name in state if name not in shapes]
-    misshapen = [f"{name} {tuple(state[name].shape)} (expected {shapes[name]})"
-                 for name in shapes if name in state and tuple(state[name].shape) != shapes[name]]
-    return [f"{label}: {', '.join(names[:3])}" + (f" and {len(names) - 3} more" if len(names) > 3 else "")
-            for label, names in (("missing", missing), ("unexpected", unexpected), ("misshapen", misshapen)) if names]
 
 
 def load_weights_into(network: CoNavNetwork, path: str | Path) -> dict:

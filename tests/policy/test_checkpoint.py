@@ -180,5 +180,5 @@ def test_weights_that_do_not_fit_or_are_not_finite_are_named(tmp_path):
     with pytest.raises(CheckpointError, match=rf"misshapen: {name} \(3,\) \(expected"):
         load_policy(misshapen)
     nan = saved("nan.safetensors", {**state, name: torch.full_like(state[name], float("nan"))})
-    with pytest.raises(CheckpointError, match=rf"non-finite weights \(NaN or inf\) in {name}$"):
+    with pytest.raises(CheckpointError, match=rf"do not fit the dsrnn architecture: non-finite \(NaN or inf\): {name}$"):
         load_policy(nan)

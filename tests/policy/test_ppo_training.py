@@ -134,10 +134,12 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert "the learning rate's linear decay now spans the new budget" in capsys.readouterr().out
     assert main([*run, "--steps", "64", "--resume"]) == 2  # a smaller one than already trained does not
     assert "--steps 64: the run in" in capsys.readouterr().err
-    for flags, message in ((["--epochs", "0"], "--epochs: update_epochs: must be a positive integer, got 0"),
-                           (["--checkpoint-minutes", "-1"], "--checkpoint-minutes: checkpoint_every_s: must be > 0"),
-                           (["--num-envs", "100000"], "--num-envs: num_envs: must be in [1, 4096], got 100000"),
+    for flags, message in ((["--epochs", "0"], "--epochs: must be a positive integer, got 0"),
+                           (["--checkpoint-minutes", "-1"], "--checkpoint-minutes: must be > 0, got -1.0"),
+                           (["--num-envs", "100000"], "--num-envs: must be in [1, 4096], got 100000"),
                            (["--imitate", "guide", "--entropy-coef", "0.01"], "--entropy-coef: applies to PPO only"),
+                           (["--imitate", "guide", "--entropy-coef", "0", "--num-envs", "1"],  # 0.0: recorded commands
+                            "--num-envs: must be a multiple of num_minibatches (2), got 1"),
                            (["--model", "dsrnn", "--patient-offset", "yes"],
                             "--patient-offset: variant 'dsrnn' has no patient edge")):
         assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", *flags]) == 2, flags
@@ -153,7 +155,7 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert main([*run[:-3], "--out", str(tmp_path / "bonus"), "--steps", "64", "--entropy-coef", "0.01", "--no-progress"]) == 0
     assert read_metadata(tmp_path / "bonus" / "policy.safetensors")["training"]["ppo"]["entropy_coef"] == 0.01
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--entropy-coef", "-1"]) == 2
-    assert "entropy_coef: must be in [0.0, 1.0], got -1.0" in capsys.readouterr().err
+    assert "--entropy-coef: must be in [0.0, 1.0], got -1.0" in capsys.readouterr().err
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--model", "dsrnn",
                  "--patient-path", "attention_and_node"]) == 2
     assert "--patient-path: patient_path: variant 'dsrnn' has no patient edge" in capsys.readouterr().err
@@ -165,12 +167,12 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert "--contact-weight: applies to --imitate only" in capsys.readouterr().err
     weighted = [*run[:-3], "--out", str(tmp_path / "weighted"), "--steps", "64", "--imitate", "guide", "--no-progress"]
     assert main([*weighted, "--contact-weight", "-5"]) == 2
-    assert "--contact-weight: contact_weight: must be in [0.0, 10000.0], got -5.0" in capsys.readouterr().err
+    assert "--contact-weight: must be in [0.0, 10000.0], got -5.0" in capsys.readouterr().err
     assert main([*weighted, "--contact-weight", "5", "--contact-weight-distance", "0.3"]) == 2
-    assert "--contact-weight-distance: contact_weight_distance_m: must be below the scenario's contact distance" \
+    assert "--contact-weight-distance: must be below the scenario's contact distance" \
         in capsys.readouterr().err
     assert main([*weighted, "--obstacle-weight", "5"]) == 2
-    assert "--obstacle-weight: obstacle_weight: the scenario has no static obstacles" in capsys.readouterr().err
+    assert "--obstacle-weight: the scenario has no static obstacles" in capsys.readouterr().err
     assert main([*weighted, "--contact-weight", "5", "--beta-start", "0.5"]) == 0
     recorded = read_metadata(tmp_path / "weighted" / "policy.safetensors")["training"]["imitation"]
     assert (recorded["contact_weight"], recorded["beta_start"]) == (5.0, 0.5)
