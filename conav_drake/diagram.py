@@ -214,22 +214,29 @@ def _check_policy_name(policy: str) -> None:
         raise unknown_policy_error(policy)
 
 
-def _scalar_kind(schema, key: str, default) -> str | None:
-    """"flag" or "number" where a config field is one, else None: from a dataclass's type hints
-    (an optional field's default None shows no type), else from Drake's default value."""
+def _scalar_kinds(schema) -> dict[str, str]:
+    """"flag" or "number" for each field of a config class that is one: from a dataclass's type
+    hints (an optional field's default None shows no type), else from Drake's default values."""
     import typing
 
+    defaults = schema()
     if dataclasses.is_dataclass(schema):
         try:
-            hint = typing.get_type_hints(schema).get(key)
+            hints = typing.get_type_hints(schema)
         except (NameError, TypeError):
-            hint = type(default)
-        options = set(typing.get_args(hint)) - {type(None)} if typing.get_args(hint) else {hint}
+            hints = {}
+        fields = {field.name: hints.get(field.name, type(getattr(defaults, field.name)))
+                  for field in dataclasses.fields(schema)}
     else:
-        options = {type(default)}
-    if options == {bool}:
-        return "flag"
-    return "number" if options and options <= {int, float} else None
+        fields = {field.name: type(getattr(defaults, field.name)) for field in getattr(schema, "__fields__", ())}
+    kinds = {}
+    for name, hint in fields.items():
+        options = set(typing.get_args(hint)) - {type(None)} if typing.get_args(hint) else {hint}
+        if options == {bool}:
+            kinds[name] = "flag"
+        elif options and options <= {int, float}:
+            kinds[name] = "number"
+    return kinds
 
 
 def _scalar_type_problem(kind: str | None, value) -> str | None:
@@ -276,14 +283,14 @@ def _yaml_problem(path: Path) -> str | None:
         if not isinstance(mapping, dict):
             where = prefix.rstrip(".") or "the file"
             return f"{where}: must be a mapping of {schema.__name__} fields {names}, got {mapping!r}"
+        defaults, kinds = schema(), _scalar_kinds(schema)
         for key, value in mapping.items():
             if key not in names:
                 return f"{prefix}{key}: not a field of {schema.__name__}; the fields are {names}"
-            default = getattr(schema(), key)
-            problem = _scalar_type_problem(_scalar_kind(schema, key, default), value)
+            problem = _scalar_type_problem(kinds.get(key), value)
             if problem:
                 return f"{prefix}{key}: {problem}"
-            nested = type(default)
+            nested = type(getattr(defaults, key))
             if field_names(nested):
                 found = first_problem(value, nested, f"{prefix}{key}.")
                 if found:

@@ -22,6 +22,8 @@ from conav_drake.world.reward import CONTACT_LOSS, OUTCOME_NAMES, RUNNING, SUCCE
 
 RATE_KEYS = ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
 EPISODE_KEYS = ("nav_time_s", "path_length_m", "min_human_distance_m", "intimate_share", "mean_jerk_mps3")
+# What run_episodes records besides the outcome: the metrics and whether contact was lost.
+RECORD_KEYS = (*EPISODE_KEYS, "contact_lost")
 
 
 def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int | None = None) -> dict[str, np.ndarray]:
@@ -31,7 +33,7 @@ def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int
     step, also when it went on)."""
     from tqdm import tqdm
 
-    records = {key: np.full(episodes, np.nan) for key in (*EPISODE_KEYS, "contact_lost")}
+    records = {key: np.full(episodes, np.nan) for key in RECORD_KEYS}
     outcome = np.full(episodes, RUNNING)
     obs = world.reset(seed=seed)
     first_id = int(world.episode_id.min())  # not 0 when the world was reset before
@@ -45,7 +47,7 @@ def run_episodes(world, policy, episodes: int, progress: bool = False, seed: int
         if counted.any():
             rows, target = np.flatnonzero(counted), ids[counted]
             outcome[target] = info["outcome"][rows]
-            for key in (*EPISODE_KEYS, "contact_lost"):
+            for key in RECORD_KEYS:
                 records[key][target] = info[key][rows]
             bar.update(len(rows))
     bar.close()

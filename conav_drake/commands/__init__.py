@@ -1,5 +1,8 @@
 """The `conav` subcommands (one module each) and what their options share."""
 
+import argparse
+from pathlib import Path
+
 # Written out rather than built from world.policies.SCRIPTED_POLICIES and policy.runner.SHIPPED_MODELS,
 # whose imports would cost every `conav` call about 0.5 s; a test keeps it complete.
 POLICY_HELP = ("a scripted policy (straight, orca, patient_follow, path_follow, guide, local_guide), "
@@ -13,8 +16,6 @@ def optional_yes(value: str | None) -> bool | None:
 
 def seed(text: str) -> int:
     """argparse type of a --seed: numpy seeds are integers >= 0."""
-    import argparse
-
     try:
         value = int(text)
     except ValueError:
@@ -27,9 +28,6 @@ def seed(text: str) -> int:
 def output_file(*suffixes: str):
     """argparse type of an output file: a path that is not a directory, ending in one of
     `suffixes` when given (a plot's format is its suffix), checked before any work is done."""
-    import argparse
-    from pathlib import Path
-
     def check(text: str) -> Path:
         path = Path(text)
         if path.is_dir():
@@ -47,9 +45,6 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf", ".jpg", ".jpeg", ".eps", ".ps", ".tif",
 
 def output_dir(text: str):
     """argparse type of an output directory: a path that is not an existing file."""
-    import argparse
-    from pathlib import Path
-
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text} is a file, not a directory")
