@@ -1,6 +1,6 @@
 """Speed of the full closed-loop Drake diagram (issue #7); prints one JSON object.
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/diagram.py --policy v1 --humans 10 --episodes 3 --seed 0
+    OMP_NUM_THREADS=1 .venv/bin/python bench/diagram.py --policy v1_ppo --humans 10 --episodes 3 --seed 0
 
 Runs seeded episodes with `run_episode` (plant, crowd, lidars, U-Net + EKF, policy, OSQP filter,
 stop) and reports the real-time factor over all of them (simulated seconds / wall seconds spent in
@@ -23,7 +23,7 @@ import os
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", default="v1")
+    parser.add_argument("--policy", default="v1_ppo")  # the V1 every session's timing used (docs/diagram.md)
     parser.add_argument("--scenario", default="circle_crossing")
     parser.add_argument("--humans", type=int, default=10)
     parser.add_argument("--episodes", type=int, default=3)

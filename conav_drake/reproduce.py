@@ -43,8 +43,9 @@ PAPER_ROWS = [
 ]
 
 CELLS = {
-    # v1_offset: V1's network also reading the hands-handle and goal offsets (docs/policy.md, session 11).
-    1: [(model, "circle_crossing", h) for model in ("dsrnn", "v1", "v1_offset") for h in (5, 10, 17)],
+    # v1_ppo: the V1 of sessions 3-14, trained by PPO after imitation; v1_offset: V1's network also
+    # reading the hands-handle offset (docs/policy.md, sessions 11 and 15).
+    1: [(model, "circle_crossing", h) for model in ("dsrnn", "v1", "v1_ppo", "v1_offset") for h in (5, 10, 17)],
     # Table 2's scenes: SOADRL's (its baseline) static obstacles among crossing humans, i.e. the
     # ward hall with furniture; V1, blind to the map, measures what V2's lidar edge adds. V2 in
     # the corridor too, the issue's scene, which defeats even the privileged teacher (docs/world.md).

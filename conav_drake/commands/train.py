@@ -62,7 +62,7 @@ def add_parser(subparsers) -> None:
     start = parser.add_mutually_exclusive_group()
     start.add_argument("--init", type=checkpoint_argument,
                        help="start from this policy checkpoint's weights, a .safetensors path or a shipped model "
-                            "(v1, v2, dsrnn, v1_deploy, v1_offset; a curriculum stage)")
+                            "(v1, v2, dsrnn, v1_deploy, v1_offset, v1_ppo; a curriculum stage)")
     start.add_argument("--warm-start", type=checkpoint_argument, metavar="CHECKPOINT",
                        help="start from another architecture's checkpoint wherever the two agree, e.g. V2 from "
                        "a V1: new inputs get zero weights, new edges a fresh initialisation (checkpoint.warm_start); "
@@ -197,9 +197,19 @@ def run(args: argparse.Namespace) -> int:
         "machine": f"{_cpu_model()} ({host.machine()}), torch threads {args.threads}",
     }
     if args.init is not None:
-        from conav_drake.policy.checkpoint import load_weights_into
+        from conav_drake.policy.checkpoint import CheckpointError, load_weights_into
+        from conav_drake.policy.runner import policy_variant, trained_observation
 
-        init_meta = load_weights_into(network, args.init)
+        try:
+            init_meta = load_weights_into(network, args.init)
+        except CheckpointError:
+            # A network of the same variant reads a fixed observation layout: name the options that differ.
+            given = dataclasses.asdict(scenario.observation)
+            differing = {key: value for key, value in trained_observation(args.init).items() if given[key] != value}
+            if differing and policy_variant(str(args.init)) == args.model:
+                raise ConfigError(f"--init: {args.init} was trained with " + ", ".join(
+                    f"observation.{key} = {value!r} (this run: {given[key]!r})" for key, value in differing.items())) from None
+            raise
         meta["initialised_from"] = {"path": str(args.init), "training": init_meta.get("training", {})}
     if args.warm_start is not None:
         from conav_drake.policy.checkpoint import warm_start

@@ -92,12 +92,17 @@ def scenario_for_policy(scenario, name_or_path: str):
     variant = policy_variant(name_or_path)
     if variant is None:
         return scenario
-    from conav_drake.policy.checkpoint import read_metadata
-
-    trained = read_metadata(checkpoint_path(name_or_path)).get("observation", {}).get("observation", {})
-    changes = {key: trained[key] for key in _READ_OBSERVATION_FIELDS if key in trained}
+    changes = trained_observation(checkpoint_path(name_or_path))
     scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **changes))
     return scenario_for_variant(scenario, variant)
+
+
+def trained_observation(path) -> dict:
+    """The observation fields a checkpoint's network was trained to read (those it records)."""
+    from conav_drake.policy.checkpoint import read_metadata
+
+    trained = read_metadata(path).get("observation", {}).get("observation", {})
+    return {key: trained[key] for key in _READ_OBSERVATION_FIELDS if key in trained}
 
 
 def checkpoint_path(name_or_path: str) -> Path:

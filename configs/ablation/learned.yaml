@@ -1,10 +1,10 @@
-# The learned policies in the safety-layer ablation (issue 6): V1, V1 reading the hands-handle
-# offset (v1_offset, session 11), V1 fine-tuned for the layer
-# (v1_deploy, session 9) and the DS-RNN baseline beside the scripted arms, on circle crossing
-# with humans who react to the robot (the crowd the shipped checkpoints were trained with), 200
-# episodes per cell (20 for the MPC).
+# The learned policies in the safety-layer ablation (issue 6): V1 (session 15's contact-weighted
+# imitation), the V1 of sessions 3-14 (v1_ppo: imitation, then PPO), V1 reading the hands-handle
+# offset (v1_offset, session 11), V1 fine-tuned for the layer (v1_deploy, session 9) and the DS-RNN
+# baseline beside the scripted arms, on circle crossing with humans who react to the robot (the
+# crowd the shipped checkpoints were trained with), 200 episodes per cell (20 for the MPC).
 # conav ablate --config configs/ablation/learned.yaml
-policies: [v1, v1_offset, v1_deploy, dsrnn, orca, straight, mpc]
+policies: [v1, v1_ppo, v1_offset, v1_deploy, dsrnn, orca, straight, mpc]
 filters: ["off", osqp]
 stops: ["off", "on"]
 humans: [5, 10, 17]

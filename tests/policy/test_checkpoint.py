@@ -86,11 +86,11 @@ def test_the_sampling_policy_draws_around_the_mean():
     # The sampled action is the mean plus exp(log_std) noise, seeded, and needs no gradients.
     import numpy as np
 
-    from conav_drake.policy.runner import load_any_policy
+    from conav_drake.policy.runner import load_any_policy, scenario_for_policy
     from conav_drake.world.config import scenario_config
     from conav_drake.world.world import CoNavWorld
 
-    world = CoNavWorld(scenario_config("circle_crossing", humans=5), 64, seed=0)
+    world = CoNavWorld(scenario_for_policy(scenario_config("circle_crossing", humans=5), "v1"), 64, seed=0)
     observation = world.reset()
     mean = load_any_policy("v1", world)(observation)
     sampled = load_any_policy("v1", world, deterministic=False)(observation)

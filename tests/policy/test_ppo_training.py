@@ -141,17 +141,18 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
                            (["--imitate", "guide", "--entropy-coef", "0", "--num-envs", "1"],  # 0.0: recorded commands
                             "--num-envs: must be a multiple of num_minibatches (2), got 1"),
                            (["--model", "dsrnn", "--patient-offset", "yes"],
-                            "--patient-offset: variant 'dsrnn' has no patient edge")):
+                            "--patient-offset: variant 'dsrnn' has no patient edge"),
+                           (["--init", "v1"], "was trained with observation.goal_offset = True (this run: False)")):
         assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", *flags]) == 2, flags
         assert message in capsys.readouterr().err
 
     from conav_drake.policy.checkpoint import read_metadata
 
-    assert main([*run[:-3], "--out", str(tmp_path / "shipped"), "--steps", "64", "--init", "v1", "--no-progress"]) == 0
+    assert main([*run[:-3], "--out", str(tmp_path / "shipped"), "--steps", "64", "--init", "v1_ppo", "--no-progress"]) == 0
     from conav_drake.policy.shipped import shipped_checkpoint
 
     initialised_from = read_metadata(tmp_path / "shipped" / "policy.safetensors")["training"]["initialised_from"]
-    assert initialised_from["path"] == str(shipped_checkpoint("v1"))
+    assert initialised_from["path"] == str(shipped_checkpoint("v1_ppo"))
     assert main([*run[:-3], "--out", str(tmp_path / "bonus"), "--steps", "64", "--entropy-coef", "0.01", "--no-progress"]) == 0
     assert read_metadata(tmp_path / "bonus" / "policy.safetensors")["training"]["ppo"]["entropy_coef"] == 0.01
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--entropy-coef", "-1"]) == 2
