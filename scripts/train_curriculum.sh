@@ -9,6 +9,8 @@
 # checkpoints live in runs/ (not committed); a session ends by copying them into models/training/
 # (committed, see scripts/save_training.sh), and a fresh checkout starts from those.
 # Usage: scripts/train_curriculum.sh MODEL [STEPS]   e.g. scripts/train_curriculum.sh v1 2000000
+# For v1 this is the recipe of `v1_ppo`, the V1 of sessions 3-14; the shipped `v1` is one
+# contact-weighted imitation stage (its command is in models/policies/v1.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MODEL=${1:?model: v1, v2 or dsrnn}
