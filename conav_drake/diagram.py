@@ -84,9 +84,9 @@ class CoNavDiagramConfig:
     # with (docs/policy.md). None keeps the scenario's own crowd.react_to_robot (DS-RNN: False).
     crowd_reacts: Optional[bool] = True
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
-    # A scripted policy, a shipped model (policy.shipped.SHIPPED_MODELS) or a .safetensors checkpoint. v1_deploy is V1 trained
-    # to arrive under the filter's speed table (docs/policy.md, session 9): with filter and stop on,
-    # 93.5 % success against V1's 88.0 % (5 humans); alone, V1 is the better one.
+    # A scripted policy, a shipped model (policy.shipped.SHIPPED_MODELS) or a .safetensors checkpoint. v1_deploy is
+    # v1_ppo trained to arrive under the filter's speed table (docs/policy.md, session 9): with filter and stop on,
+    # 93.5 % success against v1_ppo's 88.0 % (5 humans); alone, v1 and v1_ppo are the better ones.
     policy: str = "v1_deploy"
     filter: bool = True  # the OSQP safety filter between the policy and the base
     stop: bool = True  # the Fig. 8 safety stop

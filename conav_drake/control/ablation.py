@@ -8,7 +8,7 @@ its own settings, never on which worker ran it or in what order, so any pool siz
 the same numbers.
 
 Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
-`dsrnn`, `v1_deploy`, `v1_offset`: the shipped models (models/policies/, found from any working directory), or
+`dsrnn`, `v1_deploy`, `v1_offset`, `v1_ppo`: the shipped models (models/policies/, found from any working directory), or
 the checkpoints AblationConfig.checkpoints names. A learned arm whose checkpoint does not exist
 stops the whole run before any cell starts, with an error naming the policy and the path (no
 partial grid that silently lacks an arm).

@@ -9,7 +9,7 @@ from conav_drake.config import ConfigError
 SHIPPED_POLICIES_DIR = Path(__file__).resolve().parent.parent.parent / "models" / "policies"
 # v1: the paper's V1 inputs plus the goal offset, contact-weighted imitation (docs/policy.md, session 15);
 # v1_ppo: the V1 of sessions 3-14 (imitation, then PPO), which v1_deploy was fine-tuned from;
-# v1_deploy: V1 fine-tuned to run behind the safety layer (session 9); v1_offset: V1's network also
+# v1_deploy: v1_ppo fine-tuned to run behind the safety layer (session 9); v1_offset: V1's network also
 # reading the hands-handle offset, trained as v1 is (session 11).
 SHIPPED_MODELS = ("v1", "v2", "dsrnn", "v1_deploy", "v1_offset", "v1_ppo")
 

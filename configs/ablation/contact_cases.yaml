@@ -1,9 +1,9 @@
 # The contact rows' three patient cases (issue 6, session 4): the filter with all three (the
 # default: gait velocity, a patient who pauses over the tick, a patient led by the handle) against
-# the gait-velocity row alone, with and without the speed table, for the shipped V1 on circle
-# crossing with humans who react to the robot, 200 episodes per cell.
+# the gait-velocity row alone, with and without the speed table, for v1_ppo (the V1 of sessions
+# 3-14, whose runs docs/ablation_contact_cases holds) on circle crossing with humans who react to the robot, 200 episodes per cell.
 # conav ablate --config configs/ablation/contact_cases.yaml
-policies: [v1]
+policies: [v1_ppo]
 filters: ["off", osqp, osqp_gait_only, osqp_no_speed_table]
 stops: ["off", "on"]
 humans: [5, 10, 17]
