@@ -279,6 +279,11 @@ class ObservationConfig:
     # DS-RNN puts never-seen humans at this absolute point; seen ones then move on at their last velocity.
     unseen_position_m: tuple[float, float] = (15.0, 15.0)
     patient_velocity_noise_mps: float = 0.05  # like a gait EKF's velocity error
+    # The observed gait velocity through a first-order lag with this gain per tick, restarting at
+    # each episode's first observation; 1 is no lag. The Drake diagram's EKF answers a velocity
+    # step with about 0.64 per tick (control.world_adapter.EKF_TICK_GAIN), so a policy trained with
+    # that gain meets the diagram's lag, not only its noise (docs/policy.md, session 15).
+    patient_velocity_lag_gain: float = 1.0
     lidar: bool = False  # V2's front-lidar vector
     lidar_beams: int = 91  # over the UST-10LX's 270 deg: a 3 deg step
     lidar_max_range_m: float = LIDAR_RANGE_MAX_M
@@ -308,6 +313,7 @@ class ObservationConfig:
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 1.0, 360.0)
         check_range("patient_velocity_noise_mps", self.patient_velocity_noise_mps, 0.0, 5.0)
+        check_range("patient_velocity_lag_gain", self.patient_velocity_lag_gain, 0.01, 1.0)
         check_range("patient_offset_noise_m", self.patient_offset_noise_m, 0.0, 1.0)
         check_range("lidar_beams", self.lidar_beams, 2, 4000)
         check_range("lidar_max_range_m", self.lidar_max_range_m, 0.1, 100.0)

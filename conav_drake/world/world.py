@@ -193,6 +193,7 @@ class CoNavWorld:
         uses_waypoint = config.observation.goal_input == "waypoint" and self.layout.has_obstacles
         self.planner = robot_navigation_field(config, self.polygons) if uses_waypoint else None
         self.last_seen = np.zeros((b, n, 4))  # DS-RNN's belief: position and velocity of each human
+        self.observed_patient_velocity = np.zeros((b, 2))  # the lagged observation (patient_velocity_lag_gain)
         self.steps = np.zeros(b, dtype=int)
         self.episode_id = np.zeros(b, dtype=int)
         self._next_episode_id = 0
@@ -468,12 +469,18 @@ class CoNavWorld:
             node.append(goal - position)
         robot_node = np.concatenate(node, axis=1)
         noise = self.rng.normal(0.0, obs_config.patient_velocity_noise_mps, (m, 2))
+        patient_velocity = self.patient_velocity[rows] + noise
+        gain = obs_config.patient_velocity_lag_gain
+        if gain < 1.0 and not reset:
+            previous = self.observed_patient_velocity[rows]
+            patient_velocity = previous + gain * (patient_velocity - previous)
+        self.observed_patient_velocity[rows] = patient_velocity
         obs = {
             "robot_node": robot_node.astype(np.float32),
             "robot_temporal_edge": np.concatenate([position, velocity], axis=1).astype(np.float32),
             "spatial_edges": (seen[..., :2] - position[:, None]).astype(np.float32),
             "visible_mask": visible,
-            "patient_velocity": (self.patient_velocity[rows] + noise).astype(np.float32),
+            "patient_velocity": patient_velocity.astype(np.float32),
         }
         if obs_config.patient_offset:  # drawn after the velocity noise: runs without it keep their draws
             offset = self.hands_offset()[rows]

@@ -177,6 +177,31 @@ def test_the_patient_offset_is_the_hands_minus_the_handle_with_the_ekfs_noise():
         dataclasses.replace(scenario.observation, patient_offset_noise_m=-0.1)
 
 
+def test_the_lagged_gait_velocity_moves_by_its_gain_per_tick_and_restarts_each_episode():
+    scenario = scenario_config("circle_crossing", humans=2)
+    exact = dataclasses.replace(scenario.observation, patient_velocity_noise_mps=0.0)
+    lagged = dataclasses.replace(exact, patient_velocity_lag_gain=0.5)
+    world = CoNavWorld(dataclasses.replace(scenario, observation=lagged), 4, seed=1)
+    first = world.reset(seed=1)["patient_velocity"]
+    np.testing.assert_allclose(first, world.patient_velocity, atol=1e-6)  # an episode starts at the velocity itself
+    estimate, walking = first.astype(float), np.ones(4, dtype=bool)
+    for _ in range(6):  # the patient starts walking after its reaction lag
+        obs, _, terminated, truncated, _ = world.step(np.tile([0.4, 0.05], (4, 1)))
+        walking &= ~(terminated | truncated)  # an episode that ended restarts its estimate (below)
+        estimate += 0.5 * (world.patient_velocity - estimate)
+        np.testing.assert_allclose(obs["patient_velocity"][walking], estimate[walking], atol=1e-5)
+    assert walking.sum() >= 2
+    assert np.abs(obs["patient_velocity"] - world.patient_velocity)[walking].max() > 0.05  # it lags the walking patient
+    unlagged = CoNavWorld(dataclasses.replace(scenario, observation=exact), 4, seed=1)
+    unlagged.reset(seed=1)
+    for _ in range(6):
+        obs, *_ = unlagged.step(np.tile([0.4, 0.05], (4, 1)))
+    np.testing.assert_allclose(obs["patient_velocity"], unlagged.patient_velocity, atol=1e-6)  # gain 1: no lag
+    np.testing.assert_allclose(world.reset(seed=1)["patient_velocity"], first)  # a reset restarts the estimate
+    with pytest.raises(ConfigError, match="patient_velocity_lag_gain"):
+        dataclasses.replace(scenario.observation, patient_velocity_lag_gain=0.0)
+
+
 def test_a_bad_goal_input_names_the_field_and_the_choices():
     with pytest.raises(ConfigError, match=r"goal_input: must be one of \['goal', 'waypoint'\]"):
         with_goal_input(scenario_config("ward_crossing"), "subgoal")
