@@ -49,9 +49,9 @@ class CoNavPolicy(LeafSystem):
         if world.num_envs != 1:
             raise ValueError(f"world: one episode at a time, got num_envs={world.num_envs}")
         observer = copy.deepcopy(world)
-        # The diagram measures the patient with the EKF: no synthetic noise on top.
+        # The diagram measures the patient with the EKF: no synthetic noise or lag on top.
         observation = dataclasses.replace(observer.config.observation, patient_velocity_noise_mps=0.0,
-                                          patient_offset_noise_m=0.0)
+                                          patient_offset_noise_m=0.0, patient_velocity_lag_gain=1.0)
         observer.config = dataclasses.replace(observer.config, observation=observation)
         self._dt = world.config.dt_s
         self._v_max = world.config.robot.max_speed_mps

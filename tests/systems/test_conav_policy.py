@@ -90,6 +90,21 @@ def test_a_policy_trained_with_the_patient_offset_reads_it_from_the_estimate():
     assert np.all(np.isfinite(system.get_output_port(0).Eval(context)))
 
 
+def test_the_observer_reads_the_estimates_gait_velocity_without_the_fast_worlds_lag():
+    scenario = scenario_config("configs/scenarios/circle_crossing_ekf_lag.yaml", humans=4)
+    assert scenario.observation.patient_velocity_lag_gain < 1.0
+    world = CoNavWorld(scenario, 1, 0)
+    world.reset(seed=0)
+    network = CoNavNetwork(NetworkConfig(variant="v1", **TINY))
+    system = CoNavPolicy(world, lambda observer: LearnedPolicy(network, 1, observer.config.humans))
+    context = system.CreateDefaultContext()
+    for velocity in ((0.0, 0.0), (0.8, 0.1)):  # a step: the EKF's lag is already in its estimate
+        fix_inputs(system, context, world, patient_velocity=velocity)
+        system.ExecuteForcedEvents(context)
+        np.testing.assert_allclose(system.last_observation["patient_velocity"][0], velocity, atol=1e-6)
+    assert world.config.observation.patient_velocity_lag_gain < 1.0  # the world passed in is untouched
+
+
 def test_command_is_clipped_to_v_max():
     world = make_world()
 
