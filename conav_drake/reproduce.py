@@ -151,19 +151,37 @@ def _with_interval(row: dict, key: str) -> str:
     return f"{_pct(row[key])} [{_pct(low)}, {_pct(high)}]"
 
 
+def paper_row_for(row: dict, rows: list[dict]) -> dict | None:
+    """The paper's row for a measured one: the same table and humans, and the model's family
+    (`v1_ppo` and `v1_offset` are V1s)."""
+    family = "paper_" + str(row["model"]).split("_")[0]
+    return next((r for r in rows if r["model"] == family and r["table"] == row.get("table") and r["humans"] == row["humans"]),
+                None)
+
+
+def _paper_text(paper: dict | None) -> str:
+    if paper is None:
+        return ""
+    return " / ".join(_pct(paper[key]) for key in ("success", "collision_dynamic", "collision_static", "contact_loss"))
+
+
 def markdown_table(rows: list[dict]) -> str:
+    """Every row, the paper's own last; each measured row also gives the paper's figures for its
+    model and human count beside it."""
     header = (
         "| model | scenario | humans | patient | crowd | episodes | success % | dyn. collision % | static collision % "
-        "| contact loss % | timeout % | nav time s | success %, paper's counting |"
+        "| contact loss % | timeout % | nav time s | success %, paper's counting "
+        "| paper: success / dyn. / static collision / contact loss % |"
     )
-    lines = [header, "|" + "---|" * 13]
+    lines = [header, "|" + "---|" * 14]
     for r in rows:
+        paper = None if str(r["model"]).startswith("paper_") else paper_row_for(r, rows)
         nav = r["nav_time_s"]
         nav_text = "NA" if nav is None or (isinstance(nav, float) and math.isnan(nav)) else f"{nav:.2f}"
         success, paper_counting = (_with_interval(r, key) for key in ("success", "success_paper_counting"))
         lines.append(
             f"| {r['model']} | {r.get('scenario', 'paper')} | {r['humans']} | {r['patient_model']} | {r['crowd']} | {r['episodes']} | {success} | "
             f"{_pct(r['collision_dynamic'])} | {_pct(r['collision_static'])} | {_pct(r['contact_loss'])} | "
-            f"{_pct(r['timeout'])} | {nav_text} | {paper_counting} |"
+            f"{_pct(r['timeout'])} | {nav_text} | {paper_counting} | {_paper_text(paper)} |"
         )
     return "\n".join(lines)

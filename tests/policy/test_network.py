@@ -55,6 +55,31 @@ def test_attention_weights_sum_to_one_and_ignore_masked(network):
     assert torch.all(torch.isfinite(out.mean))
 
 
+def test_attention_is_eq3_scaled_by_the_square_root_of_the_attended_count(network):
+    obs = make_obs(torch.Generator().manual_seed(6))
+    with torch.no_grad():
+        network.query.weight.mul_(30.0)  # scores of a trained size: at initialisation they are ~0
+    out = network(obs, network.initial_hidden(BATCH, HUMANS))
+    h = out.hidden  # each edge's output s at this step
+    values = [h["spatial"]] + [h[name][:, None] for name in network.edge_names if name != "robot"]
+    v = torch.cat(values, dim=1)
+    extra = v.shape[1] - HUMANS  # the patient (and the lidar) are always attended
+    mask = torch.cat([obs["visible_mask"], torch.ones(BATCH, extra, dtype=torch.bool)], dim=1)
+    with torch.no_grad():
+        raw = torch.einsum("bmk,bk->bm", network.query(v), network.key(h["robot"]))
+    for b in range(BATCH):
+        attended = mask[b]
+        n_plus_one = int(attended.sum())
+        if n_plus_one == 0:
+            continue
+        expected = torch.zeros(v.shape[1])
+        expected[attended] = torch.softmax(raw[b, attended] / n_plus_one**0.5, dim=0)
+        torch.testing.assert_close(out.attention[b], expected)
+        if n_plus_one > 1:  # the scale matters: unscaled scores give other weights
+            unscaled = torch.softmax(raw[b, attended], dim=0)
+            assert (unscaled - expected[attended]).abs().max() > 1e-3
+
+
 def test_unseen_human_does_not_change_output_now_or_later(network):
     obs = make_obs(torch.Generator().manual_seed(3))
     obs["visible_mask"][:, 2] = False

@@ -6,7 +6,7 @@ import pytest
 
 from conav_drake.cli import main
 from conav_drake.config import ConfigError
-from conav_drake.reproduce import markdown_table, reproduce
+from conav_drake.reproduce import markdown_table, paper_row_for, reproduce
 
 ROW_KEYS = {"table", "model", "humans", "patient_model", "crowd", "episodes", "success", "collision_dynamic",
             "collision_static", "contact_loss", "timeout", "nav_time_s", "success_paper_counting"}
@@ -28,7 +28,13 @@ def test_table_one_rows_for_each_crowd_and_patient_model():
         assert 0.0 <= low <= row["success_paper_counting"] <= high <= 1.0
     paper = [r for r in rows if r["model"].startswith("paper_")]
     assert {r["model"] for r in paper} == {"paper_dsrnn", "paper_v1"}
-    assert "| crowd |" in markdown_table(rows) and "paper's counting |" in markdown_table(rows)
+    table = markdown_table(rows)
+    assert "| crowd |" in table and "paper's counting |" in table
+    # The paper's V1 figures beside each measured V1 row: 82 / 18 / NA / 18 % at 5 humans.
+    five = next(line for line in table.splitlines() if line.startswith("| v1 | circle_crossing | 5 |"))
+    assert five.endswith("| 82.0 / 18.0 / NA / 18.0 |")
+    seventeen = next(line for line in table.splitlines() if line.startswith("| v1 | circle_crossing | 17 |"))
+    assert seventeen.endswith("| 46.0 / 54.0 / NA / 10.0 |")
 
 
 def test_cli_writes_json_and_markdown(tmp_path):
@@ -53,3 +59,6 @@ def test_table_two_measures_the_furnished_ward():
     measured = [r for r in rows if r["model"] == "v1"]
     assert {(r["scenario"], r["humans"]) for r in measured} == {("ward_crossing", 5), ("ward_crossing", 10)}
     assert {r["model"] for r in rows if r["model"].startswith("paper_")} == {"paper_soadrl", "paper_v2"}
+    assert paper_row_for({"model": "v2", "table": 2, "humans": 5}, rows)["success"] == pytest.approx(0.90)
+    # Table 2 has no paper V1 (blind to the map): nothing beside it.
+    assert all(line.endswith("|  |") for line in markdown_table(rows).splitlines() if line.startswith("| v1 |"))

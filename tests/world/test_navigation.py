@@ -177,6 +177,15 @@ def test_the_patient_offset_is_the_hands_minus_the_handle_with_the_ekfs_noise():
         dataclasses.replace(scenario.observation, patient_offset_noise_m=-0.1)
 
 
+def test_the_observed_gait_velocity_carries_the_ekfs_noise_by_default():
+    scenario = scenario_config("circle_crossing", humans=2)
+    assert scenario.observation.patient_velocity_noise_mps == 0.05  # the EKF's offline RMSE (docs/perception.md)
+    world = CoNavWorld(scenario, 2000, seed=1)
+    error = world.reset(seed=1)["patient_velocity"] - world.patient_velocity
+    assert abs(error.mean()) < 0.005
+    np.testing.assert_allclose(error.std(axis=0), [0.05, 0.05], rtol=0.06)
+
+
 def test_the_lagged_gait_velocity_moves_by_its_gain_per_tick_and_restarts_each_episode():
     scenario = scenario_config("circle_crossing", humans=2)
     exact = dataclasses.replace(scenario.observation, patient_velocity_noise_mps=0.0)
