@@ -58,6 +58,22 @@ def test_resume_is_identical_to_an_uninterrupted_run(tmp_path, safety_layer):
     assert [r.split(",")[column] for r in log_a[1:]] == [r.split(",")[column] for r in log_b[1:]]
 
 
+def test_every_optimiser_step_sees_gradients_clipped_to_max_grad_norm(tmp_path):
+    trainer = make_trainer(tmp_path, total_steps=2 * 32, max_grad_norm=1e-3)
+    norms, step = [], trainer.optimizer.step
+
+    def recording_step(*args, **kwargs):
+        grads = [p.grad for p in trainer.network.parameters() if p.grad is not None]
+        norms.append(float(torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))))
+        return step(*args, **kwargs)
+
+    trainer.optimizer.step = recording_step
+    trainer.train(progress=False, stop_after_updates=1)
+    assert len(norms) == 4  # 2 epochs x 2 minibatches
+    assert max(norms) <= 1e-3 * (1 + 1e-4)
+    assert min(norms) > 0.5e-3  # the raw gradients are larger: clipping acted
+
+
 def test_corrupt_trainer_state_is_a_clear_error(tmp_path):
     trainer = make_trainer(tmp_path, total_steps=32)
     trainer.train(progress=False)
