@@ -182,9 +182,13 @@ class MpcController:
         self._ubx = np.full(self._num_x, np.inf)
         self._ubg = np.zeros(g.shape[0])
         self._lbg = np.full(g.shape[0], -np.inf)
-        # Rolls the positions of u's columns in x (column-major vec: [u_0x, u_0y, u_1x, ...]).
-        self._forward = np.concatenate([np.roll(np.arange(2 * n), -2), 2 * n + np.roll(np.arange(n), -1),
-                                        3 * n + np.roll(np.arange(n), -1)])
+        # The previous solution one step on: each block (u as [u_0x, u_0y, u_1x, ...], then the two
+        # slack rows) drops its first step and repeats its last.
+        def shifted(start: int, steps: int, width: int) -> np.ndarray:
+            order = np.minimum(np.arange(1, steps + 1), steps - 1)
+            return start + (order[:, None] * width + np.arange(width)).ravel()
+
+        self._forward = np.concatenate([shifted(0, n, 2), shifted(2 * n, n, 1), shifted(3 * n, n, 1)])
 
     def _parameters(self, state: CoNavState, goal: np.ndarray, cap: float) -> np.ndarray:
         c = self.config
@@ -242,7 +246,6 @@ class MpcController:
             x0 = np.concatenate([np.tile(direction, c.horizon), np.zeros(2 * c.horizon)])
         else:
             x0 = self._previous[self._forward]
-            x0[2 * c.horizon - 2: 2 * c.horizon] = self._previous[2 * c.horizon - 2: 2 * c.horizon]
         start = time.perf_counter()
         solution = self._solver(x0=x0, p=params, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
         elapsed = time.perf_counter() - start

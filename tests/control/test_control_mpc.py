@@ -59,14 +59,32 @@ def test_a_lagging_patient_slows_the_robot(controller):
     assert behind.u[0] < free.u[0] - 0.1
 
 
-def test_warm_start_from_the_shifted_plan_needs_fewer_iterations(controller):
+def test_each_tick_starts_from_the_previous_plan_shifted_by_one_step(controller, monkeypatch):
+    calls, solver = [], controller._solver
+
+    def recording_solver(**arguments):
+        solution = solver(**arguments)
+        calls.append((np.asarray(arguments["x0"]).ravel().copy(), np.asarray(solution["x"]).ravel().copy()))
+        return solution
+
+    monkeypatch.setattr(controller, "_solver", recording_solver)
+    monkeypatch.setattr(recording_solver, "stats", solver.stats, raising=False)
     controller.reset()
     state = scene(human_positions=[[2.5, 0.3]], human_velocities=[[-0.5, 0.0]], human_radii=[0.3])
     cold = controller.solve(state, [6.0, 0.0])
     moved = scene(robot_position=cold.u * 0.25, human_positions=[[2.5 - 0.125, 0.3]],
                   human_velocities=[[-0.5, 0.0]], human_radii=[0.3], patient_position=[-0.64 + cold.u[0] * 0.25, 0.0])
     warm = controller.solve(moved, [6.0, 0.0])
-    assert warm.success and warm.iterations < cold.iterations
+    assert cold.success and warm.success
+    (_, first), (x0, _) = calls
+    n = controller.config.horizon
+    plan, start = first[: 2 * n].reshape(n, 2), x0[: 2 * n].reshape(n, 2)
+    np.testing.assert_array_equal(start[:-1], plan[1:])  # u_1.. become u_0..
+    np.testing.assert_array_equal(start[-1], plan[-1])  # the last step repeats
+    for block in (slice(2 * n, 3 * n), slice(3 * n, 4 * n)):  # the slack rows likewise
+        np.testing.assert_array_equal(x0[block][:-1], first[block][1:])
+        assert x0[block][-1] == first[block][-1]
+    assert warm.iterations < cold.iterations
 
 
 def test_bad_inputs_name_the_field(controller):
