@@ -201,3 +201,30 @@ def test_crowd_reacts_overrides_every_cell_and_the_shipped_learned_config_loads(
 
     shipped = load_yaml(AblationConfig, "configs/ablation/learned.yaml")
     assert shipped.crowd_reacts is True and "v1" in shipped.policies
+
+
+def test_every_shipped_ablation_config_loads_and_the_default_is_the_issues_grid():
+    from pathlib import Path
+
+    from conav_drake.commands.ablate import DEFAULT_CONFIG
+    from conav_drake.config import load_yaml
+
+    shipped = sorted(Path(DEFAULT_CONFIG).parent.glob("*.yaml"))
+    assert DEFAULT_CONFIG in shipped and len(shipped) > 1
+    configs = {path.name: load_yaml(AblationConfig, str(path)) for path in shipped}  # each validates
+    default = configs["default.yaml"]
+    assert {"v1", "v2", "dsrnn", "mpc", "orca", "straight"} <= set(default.policies)
+    assert (default.filters, default.stops, default.humans) == (["off", "osqp"], ["off", "on"], [5, 10, 17])
+    assert set(default.scenarios) == {"circle_crossing", "hospital_corridor"}
+    assert default.episodes == 500 and default.workers == 2
+    assert len(cells_of(default)) == len(default.policies) * 2 * 2 * 3 * 2
+
+
+def test_conav_ablate_writes_its_tables_and_plots(tmp_path, capsys):
+    path = tmp_path / "ablation.yaml"
+    path.write_text(json.dumps({**TINY, "policies": ["straight"], "humans": [5], "episodes": 4, "batch": 4, "workers": 1}))
+    assert cli.main(["ablate", "--config", str(path), "--output-dir", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    assert "| straight |" in printed
+    written = {p.name for p in (tmp_path / "out").iterdir()}
+    assert {"ablation.json", "ablation.md"} <= written and any(name.endswith(".png") for name in written)

@@ -420,3 +420,31 @@ def test_the_feasibility_test_decides_at_the_tolerance():
             checked += 1
         f.config.feasibility_tolerance = SafetyFilterConfig.feasibility_tolerance
     assert checked > 50
+
+
+def test_the_problems_are_set_up_once_then_updated_in_place_with_warm_start_and_polishing(monkeypatch):
+    import osqp
+
+    setups = []
+
+    class CountingOsqp(osqp.OSQP):
+        def setup(self, *args, **kwargs):
+            setups.append(kwargs)
+            return super().setup(*args, **kwargs)
+
+    monkeypatch.setattr(osqp, "OSQP", CountingOsqp)
+    f = SafetyFilter()
+    at_construction = len(setups)
+    assert at_construction >= 2  # a hard and a soft problem per size class
+    assert all(kw["polishing"] and kw["warm_starting"] for kw in setups)
+    outcomes = []
+
+    def controller(state, u_policy, goal):
+        result = f.filter(state, u_policy)
+        outcomes.append(result.outcome)
+        return result.u
+
+    for _ in closed_loop_problems(np.random.default_rng(4), 200, controller):
+        pass
+    assert sum(outcome != "pass" for outcome in outcomes) > 100  # ticks that reached OSQP
+    assert len(setups) == at_construction  # each tick changed the data in place
