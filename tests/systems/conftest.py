@@ -15,8 +15,9 @@ def add_static_obstacle(plant, name, shape, xyz, yaw=0.0):
     plant.RegisterVisualGeometry(plant.world_body(), pose, shape, name + "_visual", np.array([0.6, 0.6, 0.6, 1.0]))
 
 
-def build_scene(builder=None, obstacles=True, renderer=False):
-    """The co-navigation plant with a wall, a bed and a pole behind the robot; all ports fed."""
+def build_scene(builder=None, obstacles=True, renderer=False, more_obstacles=()):
+    """The co-navigation plant with a wall, a bed and a pole behind the robot, and
+    `more_obstacles` ((name, shape, xyz) each); all ports fed."""
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 
     from conav_drake.robot import add_patient, add_robot, exclude_robot_self_collisions
@@ -35,6 +36,8 @@ def build_scene(builder=None, obstacles=True, renderer=False):
         add_static_obstacle(plant, "wall", Box(0.2, 6.0, 2.0), [-4.0, 0.0, 1.0])
         add_static_obstacle(plant, "bed", Box(2.0, 0.9, 0.6), [-2.2, 1.6, 0.3], yaw=0.3)
         add_static_obstacle(plant, "pole", Cylinder(0.15, 1.8), [-1.8, -1.2, 0.9])
+    for name, shape, xyz in more_obstacles:
+        add_static_obstacle(plant, name, shape, xyz)
     plant.Finalize()
     for instance, size in ((robot.base_instance, 6), (patient.instance, 10)):
         hold = builder.AddSystem(ConstantVectorSource(np.zeros(size)))

@@ -135,3 +135,54 @@ def test_lidar_policies_need_the_front_scan():
     system = CoNavPolicy(world, lambda observer: make_policy("straight", observer), front_lidar_angles=angles)
     assert system.get_input_port(4).get_name() == "front_ranges"
     np.testing.assert_array_equal(nearest_beams(angles, angles[::12]), np.arange(0, 1081, 12))
+
+
+@pytest.mark.parametrize("lidar_format", ["ranges", "points"])
+def test_the_front_scan_becomes_the_observations_lidar_vector(lidar_format):
+    import dataclasses
+
+    from conav_drake.world.observation import lidar_beam_angles, lidar_features
+
+    config = scenario_config("circle_crossing", humans=2)
+    observation = dataclasses.replace(config.observation, lidar=True, lidar_format=lidar_format)
+    world = CoNavWorld(dataclasses.replace(config, observation=observation), 1, 0)
+    world.reset(seed=0)
+    angles = np.linspace(-2.356, 2.356, 1081)
+    system = CoNavPolicy(world, lambda observer: make_policy("straight", observer), front_lidar_angles=angles)
+    context = system.CreateDefaultContext()
+    fix_inputs(system, context, world)
+    scan = 1.0 + 0.004 * np.arange(len(angles))  # each beam its own range
+    system.get_input_port(4).FixValue(context, scan)
+    system.ExecuteForcedEvents(context)
+    sampled = scan[nearest_beams(angles, lidar_beam_angles(observation))][None]
+    expected = lidar_features(sampled, world.robot_heading[:1], observation)
+    np.testing.assert_allclose(system.last_observation["lidar"], expected, rtol=1e-6)
+    assert system.last_observation["lidar"].shape == (1, observation.lidar_beams * (1 if lidar_format == "ranges" else 2))
+
+
+def test_the_policy_acts_every_dt_and_holds_its_command_in_between():
+    from pydrake.systems.analysis import Simulator
+
+    world = make_world()
+    calls = []
+
+    class Counting:
+        def __call__(self, observation):
+            calls.append(len(calls))
+            return np.array([[0.1 * len(calls), 0.0]])
+
+        def reset(self, done):
+            pass
+
+    system = CoNavPolicy(world, lambda observer: Counting())
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    fix_inputs(system, context, world)
+    held = {}
+    for t in (0.05, 0.1, 0.2, 0.3, 0.4, 0.45, 0.55, 0.7):  # 4 Hz: ticks at 0, 0.25 and 0.5 s
+        simulator.AdvanceTo(t)
+        held[t] = system.get_output_port(0).Eval(context)[0]
+    assert len(calls) == 3
+    assert [held[t] for t in (0.05, 0.1, 0.2)] == pytest.approx([0.1] * 3)  # the first tick's command, held
+    assert [held[t] for t in (0.3, 0.4, 0.45)] == pytest.approx([0.2] * 3)
+    assert [held[t] for t in (0.55, 0.7)] == pytest.approx([0.3] * 2)

@@ -81,3 +81,21 @@ def test_rejects_a_batched_world():
     _, plant, scene_graph, _, _ = build_scene(obstacles=False)
     with pytest.raises(ValueError, match="one episode at a time"):
         CrowdGenerator(world, scene_graph, plant)
+
+
+def test_pedestrian_geometry_is_filtered_against_the_plant_and_each_other():
+    from pydrake.geometry import Role
+
+    _, plant, scene_graph, _, _ = build_scene(obstacles=True)
+    CrowdGenerator(make_world(humans=3), scene_graph, plant)
+    inspector = scene_graph.model_inspector()
+    proximity = inspector.GetAllGeometryIds(Role.kProximity)
+    crowd = [g for g in proximity if inspector.GetName(g).startswith("human_")]
+    plant_geometry = [g for g in proximity if g not in crowd]
+    assert len(crowd) == 3 * 3 and plant_geometry  # a torso and two legs each
+    # The plant never sees a pedestrian (the crowd is kinematic; collisions are the monitor's).
+    assert all(inspector.CollisionFiltered(a, b) for a in crowd for b in plant_geometry)
+    assert all(inspector.CollisionFiltered(a, b) for a in crowd for b in crowd if a != b)
+    names = {inspector.GetName(g): g for g in plant_geometry}
+    wall = next(g for name, g in names.items() if "wall" in name)
+    assert any(not inspector.CollisionFiltered(wall, g) for g in plant_geometry if g != wall)  # the plant's own stay

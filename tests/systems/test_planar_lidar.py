@@ -82,6 +82,32 @@ def test_rear_lidar_sees_the_patients_legs_at_calf_height():
     assert ranges[centre] == pytest.approx(3.9 - 0.393, abs=1e-6)
 
 
+def test_front_lidar_scans_forward_from_its_urdf_mount():
+    from pydrake.geometry import Box, Cylinder
+
+    # A wall 3 m ahead of the base and a post off to the left, in front of the robot only.
+    front = [("front_wall", Box(0.2, 6.0, 2.0), [3.1, 0.0, 1.0]), ("post", Cylinder(0.1, 1.8), [1.5, 1.0, 0.9])]
+    builder, plant, scene_graph, robot, patient = build_scene(more_obstacles=front)
+    lidar = builder.AddSystem(PlanarLidar(plant, scene_graph.model_inspector(), robot.front_lidar_frame,
+                                          noisy=False, excluded_bodies=robot.bodies))
+    builder.Connect(scene_graph.get_query_output_port(), lidar.get_input_port(0))
+    builder.Connect(plant.get_body_poses_output_port(), lidar.get_input_port(1))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    set_default_start_state(plant, plant.GetMyMutableContextFromRoot(context), robot, patient)
+    ranges = scan_once(diagram, context, lidar)
+    pose = lidar.get_output_port(1).Eval(lidar.GetMyContextFromRoot(context))
+    np.testing.assert_allclose(pose, platform.FRONT_LIDAR_XY_YAW, atol=1e-9)
+    mount = np.array(platform.FRONT_LIDAR_XY_YAW[:2])
+    centre = int(np.argmin(np.abs(lidar.angles)))
+    assert ranges[centre] == pytest.approx(3.0 - mount[0], abs=1e-6)  # the wall's face at x = 3.0
+    offset = np.array([1.5, 1.0]) - mount
+    beam = int(np.argmin(np.abs(lidar.angles - math.atan2(offset[1], offset[0]))))
+    assert ranges[beam] == pytest.approx(np.linalg.norm(offset) - 0.1, abs=0.01)  # the post, to its left
+    # Nothing of the rear scene (the patient, the bed, the wall behind) reaches the front scan.
+    assert ranges.min() > 1.0
+
+
 def test_noise_is_seeded_and_held_between_scans():
     diagram, context, *_, lidar, _ = make_lidar_diagram(noisy=True)
     first = scan_once(diagram, context, lidar).copy()
