@@ -188,9 +188,21 @@ def test_simulate_cli_writes_json_plot_and_replay(tmp_path):
     (episode,) = payload["episodes"]
     assert {"outcome", "nav_time_s", "min_human_distance_m", "filter_interventions"} <= set(episode)
     assert payload["real_time_factor"] > 0
+    assert episode["critic_value"] is None  # a scripted policy has no critic
     html = (tmp_path / "r.html").read_text()
     assert "<script" in html and len(html) > 100_000  # self-contained: the viewer is inlined
     assert (tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_simulate_prints_and_writes_a_learned_policys_critic_value_every_tick(tmp_path, capsys):
+    out = tmp_path / "sim.json"
+    assert main(["simulate", "--policy", "v1", "--perception", "ground_truth", "--humans", "2", "--seed", "3",
+                 "--no-html", "--json", str(out), "--plot", str(tmp_path / "p.png")]) == 0
+    (episode,) = json.loads(out.read_text())["episodes"]
+    values = episode["critic_value"]
+    assert len(values) == round(episode["nav_time_s"] / 0.25) or episode["outcome"] != "success"
+    assert all(np.isfinite(values)) and len(set(values)) > 1
+    assert "critic value V(s):" in capsys.readouterr().out
 
 
 def test_evaluate_drake_engine_json(tmp_path):

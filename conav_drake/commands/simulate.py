@@ -44,6 +44,16 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+def critic_values(result: dict) -> list[float] | None:
+    """The critic's value at each control tick of an episode (the `value` port's log), or None
+    for a scripted policy, which has no critic."""
+    import numpy as np
+
+    values = result["logs"]["value"].data()[0]
+    values = values[np.isfinite(values)]
+    return [round(float(v), 4) for v in values] if values.size else None
+
+
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -79,8 +89,13 @@ def run(args: argparse.Namespace) -> int:
         episodes.append({"seed": episode_config.seed, **{key: m[key] for key in (
             "outcome", "nav_time_s", "min_human_distance_m", "filter_interventions", "steps",
             "path_length_m", "intimate_share", "real_time_factor", "tick_latency_ms", "control_chain_p99_ms")}})
+        values = critic_values(result)
+        episodes[-1]["critic_value"] = values
         print(f"{episode_config.seed:>6} {m['outcome']:<18} {m['nav_time_s']:>10.2f} {m['min_human_distance_m']:>11.2f} "
               f"{m['filter_interventions']:>13d} {m['real_time_factor']:>6.1f}")
+        if values:  # the paper's "action value" printout (Sec. 5.4)
+            print(f"{'':>6} critic value V(s): {values[0]:.2f} at the start, {min(values):.2f} at its lowest, "
+                  f"{values[-1]:.2f} at the end ({len(values)} ticks)")
         if k == 0:
             plot_episode(result, args.plot, f"{config.policy}, seed {episode_config.seed}: {m['outcome']}")
             print(f"wrote {args.plot}")
