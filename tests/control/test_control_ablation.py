@@ -170,9 +170,11 @@ def test_the_stop_layer_looks_ahead_at_the_speed_the_episode_allows():
 def test_ray_tasks_give_the_same_numbers_as_one_process():
     import ray  # noqa: F401  (in the test extra: a missing Ray fails here, it is not skipped)
 
-    config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "filters": ["osqp"]})
+    config = from_dict(AblationConfig, {**TINY, "episodes": 2, "batch": 2, "humans": [3, 5]})
     serial = run_grid(config, progress=False)
     on_ray = run_grid(dataclasses.replace(config, workers=1), progress=False, ray_address="local")
+    assert len(on_ray) == 4  # two filters x two crowds, collected in the grid's order
+    assert [r["cell"] for r in on_ray] == [r["cell"] for r in serial]
     np.testing.assert_equal([r["metrics"] for r in serial], [r["metrics"] for r in on_ray])
 
 
