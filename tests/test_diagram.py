@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +19,9 @@ from conav_drake.diagram import (
 )
 from conav_drake.platform import CONTACT_DISTANCE_M
 from conav_drake.robot import ActuationConfig
+from conav_drake.world.config import scenario_config
 
+REPO = Path(__file__).resolve().parents[1]
 FAST = dict(policy="straight", perception="ground_truth", humans=3, seed=1)
 
 
@@ -79,7 +82,7 @@ def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_
     default = CoNavDiagramConfig()
     assert default.safety_stop.stop_distance_m < CONTACT_DISTANCE_M  # else it could never act first
     assert default.safety_stop.lookahead_s > 0
-    before = load_diagram_config("configs/diagram/per_tick_stop.yaml")  # sessions 3-6, documented
+    before = load_diagram_config(str(REPO / "configs/diagram/per_tick_stop.yaml"))  # sessions 3-6, documented
     assert (before.stop_period_s, before.safety_stop.lookahead_s) == (None, 0.0)
     path = tmp_path / "diagram.yaml"
     path.write_text("safety_stop:\n  stop_distance_m: 0.22\n  resume_ticks: 3\n")
@@ -200,8 +203,9 @@ def test_simulate_prints_and_writes_a_learned_policys_critic_value_every_tick(tm
                  "--no-html", "--json", str(out), "--plot", str(tmp_path / "p.png")]) == 0
     (episode,) = json.loads(out.read_text())["episodes"]
     values = episode["critic_value"]
-    assert len(values) == round(episode["nav_time_s"] / 0.25) or episode["outcome"] != "success"
-    assert all(np.isfinite(values)) and len(set(values)) > 1
+    assert episode["outcome"] == "success"
+    assert len(values) == round(episode["nav_time_s"] / scenario_config("circle_crossing").dt_s)  # one per tick
+    assert None not in values and all(np.isfinite(values)) and len(set(values)) > 1
     assert "critic value V(s):" in capsys.readouterr().out
 
 
@@ -268,7 +272,7 @@ def test_the_diagram_config_pickles_with_its_drake_parts():
 
     from pydrake.common.yaml import yaml_dump_typed
 
-    config = load_diagram_config("configs/diagram/per_tick_stop.yaml", seed=7)  # stop_period_s None
+    config = load_diagram_config(str(REPO / "configs/diagram/per_tick_stop.yaml"), seed=7)  # stop_period_s None
     config = dataclasses.replace(config, plant=type(config.plant)(time_step=0.02))
     copy = pickle.loads(pickle.dumps(config))
     assert copy.stop_period_s is None and copy.seed == 7 and copy.plant.time_step == 0.02

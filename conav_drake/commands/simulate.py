@@ -44,14 +44,17 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def critic_values(result: dict) -> list[float] | None:
-    """The critic's value at each control tick of an episode (the `value` port's log), or None
-    for a scripted policy, which has no critic."""
+def critic_values(result: dict) -> list[float | None] | None:
+    """The critic's value at each control tick of an episode (the `value` port's log, from the
+    first tick on: before it the port holds NaN), or None for a scripted policy, which has no
+    critic. A non-finite value after the first tick stays in its place, as None."""
     import numpy as np
 
     values = result["logs"]["value"].data()[0]
-    values = values[np.isfinite(values)]
-    return [round(float(v), 4) for v in values] if values.size else None
+    finite = np.isfinite(values)
+    if not finite.any():
+        return None
+    return [round(float(v), 4) if ok else None for v, ok in zip(values[np.argmax(finite):], finite[np.argmax(finite):])]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,8 +97,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{episode_config.seed:>6} {m['outcome']:<18} {m['nav_time_s']:>10.2f} {m['min_human_distance_m']:>11.2f} "
               f"{m['filter_interventions']:>13d} {m['real_time_factor']:>6.1f}")
         if values:  # the paper's "action value" printout (Sec. 5.4)
-            print(f"{'':>6} critic value V(s): {values[0]:.2f} at the start, {min(values):.2f} at its lowest, "
-                  f"{values[-1]:.2f} at the end ({len(values)} ticks)")
+            known = [v for v in values if v is not None]
+            print(f"{'':>6} critic value V(s): {known[0]:.2f} at the start, {min(known):.2f} at its lowest, "
+                  f"{known[-1]:.2f} at the end ({len(values)} ticks)")
         if k == 0:
             plot_episode(result, args.plot, f"{config.policy}, seed {episode_config.seed}: {m['outcome']}")
             print(f"wrote {args.plot}")

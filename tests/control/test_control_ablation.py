@@ -201,7 +201,9 @@ def test_crowd_reacts_overrides_every_cell_and_the_shipped_learned_config_loads(
     assert reacting["collision_dynamic"] < ignoring["collision_dynamic"]
     from conav_drake.config import load_yaml
 
-    shipped = load_yaml(AblationConfig, "configs/ablation/learned.yaml")
+    from conav_drake.commands.ablate import DEFAULT_CONFIG
+
+    shipped = load_yaml(AblationConfig, str(DEFAULT_CONFIG.parent / "learned.yaml"))
     assert shipped.crowd_reacts is True and "v1" in shipped.policies
 
 

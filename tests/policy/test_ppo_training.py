@@ -71,7 +71,7 @@ def test_every_optimiser_step_sees_gradients_clipped_to_max_grad_norm(tmp_path):
     trainer.train(progress=False, stop_after_updates=1)
     assert len(norms) == 4  # 2 epochs x 2 minibatches
     assert max(norms) <= 1e-3 * (1 + 1e-4)
-    assert min(norms) > 0.5e-3  # the raw gradients are larger: clipping acted
+    assert min(norms) >= 1e-3 * (1 - 1e-4)  # every step at the cap: the raw gradients were larger
 
 
 def test_corrupt_trainer_state_is_a_clear_error(tmp_path):

@@ -7,7 +7,7 @@ import torch
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig
 from conav_drake.policy.runner import LearnedPolicy
 from conav_drake.systems.conav_policy import CoNavPolicy, nearest_beams
-from conav_drake.world.config import scenario_config
+from conav_drake.world.config import SCENARIO_DIR, scenario_config
 from conav_drake.world.policies import make_policy
 from conav_drake.world.world import CoNavWorld
 
@@ -91,7 +91,7 @@ def test_a_policy_trained_with_the_patient_offset_reads_it_from_the_estimate():
 
 
 def test_the_observer_reads_the_estimates_gait_velocity_without_the_fast_worlds_lag():
-    scenario = scenario_config("configs/scenarios/circle_crossing_ekf_lag.yaml", humans=4)
+    scenario = scenario_config(str(SCENARIO_DIR / "circle_crossing_ekf_lag.yaml"), humans=4)
     assert scenario.observation.patient_velocity_lag_gain < 1.0
     world = CoNavWorld(scenario, 1, 0)
     world.reset(seed=0)
@@ -154,7 +154,9 @@ def test_the_front_scan_becomes_the_observations_lidar_vector(lidar_format):
     scan = 1.0 + 0.004 * np.arange(len(angles))  # each beam its own range
     system.get_input_port(4).FixValue(context, scan)
     system.ExecuteForcedEvents(context)
-    sampled = scan[nearest_beams(angles, lidar_beam_angles(observation))][None]
+    beams = nearest_beams(angles, lidar_beam_angles(observation))
+    assert beams[len(beams) // 2] == 540 and beams[0] == 0 and beams[-1] == 1080  # 3 deg steps over 270 deg
+    sampled = scan[beams][None]
     expected = lidar_features(sampled, world.robot_heading[:1], observation)
     np.testing.assert_allclose(system.last_observation["lidar"], expected, rtol=1e-6)
     assert system.last_observation["lidar"].shape == (1, observation.lidar_beams * (1 if lidar_format == "ranges" else 2))
