@@ -38,3 +38,15 @@ def test_the_renderings_show_the_committed_graph():
     assert header[:8] == b"\x89PNG\r\n\x1a\n"
     width_px, height_px = struct.unpack(">II", header[16:24])
     assert abs(width_px - width_pt * 96 / 72) <= 2 and abs(height_px - height_pt * 96 / 72) <= 2
+
+
+def test_conav_diagram_writes_the_committed_graph(tmp_path):
+    import shutil
+
+    from conav_drake.cli import main
+
+    assert main(["diagram", "--out", str(tmp_path), "--name", "regenerated"]) == 0
+    assert (tmp_path / "regenerated.dot").read_text() == (DIAGRAMS / "conav_diagram.dot").read_text()
+    if shutil.which("dot"):  # the renderings need Graphviz (CI installs no system packages)
+        assert (tmp_path / "regenerated.svg").stat().st_size > 10_000
+        assert (tmp_path / "regenerated.png").stat().st_size > 10_000
