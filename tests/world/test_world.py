@@ -553,25 +553,24 @@ def test_both_countings_from_episode_records():
     assert ended["success"] == 0.25 and np.isnan(ended["success_paper_counting"])
 
 
-def test_a_contact_loss_counts_only_where_the_outcome_says_so(monkeypatch):
+def test_a_contact_loss_counts_only_where_the_outcome_says_so():
     from conav_drake.evaluate import run_episodes
     from conav_drake.world.reward import CONTACT_LOSS, loses_contact
 
     # Eq. 6's order: a collision in the same step comes first.
     reward = RewardConfig()
     assert list(loses_contact(reward, np.array([-0.1, 0.1, 0.1]), np.array([0.3, 0.3, 0.2]))) == [False, True, False]
-    # Humans who walk through the robot: collisions and contact losses, some in the same step.
-    from conav_drake.world import world as world_module
-
-    both_at_once = []
-
-    def counting(config, d_min, d_pr):
-        both_at_once.append(np.sum((d_min < 0.0) & (d_pr > config.contact_distance_m)))
-        return loses_contact(config, d_min, d_pr)
+    # A step that is both (a human on the robot, the hands 1 m off the handle): the collision.
+    from conav_drake.world.reward import COLLISION_DYNAMIC
 
     scenario = scenario_config("circle_crossing", humans=10, crowd_reacts=False)
+    world = CoNavWorld(scenario, 2, seed=0)
+    world.reset()
+    world.human_position[0, 0] = world.robot_position[0]
+    world.patient_position[0] = world.handle_position()[0] + np.array([1.0, 0.0])
+    _, _, _, _, info = world.step(np.zeros((2, 2)))
+    assert info["outcome"][0] == COLLISION_DYNAMIC and info["contact_lost"][0] == 0.0
+    # Humans who walk through the robot: the record agrees with the outcome over many episodes.
     world = CoNavWorld(scenario, 16, seed=0)
-    monkeypatch.setattr(world_module, "loses_contact", counting)
     records = run_episodes(world, make_policy("straight", world), 96)
-    assert sum(both_at_once) > 0
     assert np.array_equal(records["contact_lost"] > 0, records["outcome"] == CONTACT_LOSS)
