@@ -95,6 +95,9 @@ def add_parser(subparsers) -> None:
                              "--obstacle-weight-distance to it count 1 + W times in the loss (default W = 0)")
     parser.add_argument("--obstacle-weight-distance", type=float, metavar="M",
                         help="with --imitate: the distance for --obstacle-weight (default 0.6 m)")
+    parser.add_argument("--teacher-filter", action="store_true", default=None,
+                        help="with --imitate: the teacher's actions pass through the OSQP safety filter as "
+                             "deployed (speed table included), so the student learns the layer's limits")
     parser.add_argument("--filter", action="store_true",
                         help="train with the OSQP safety filter in the loop (the world executes the filtered command)")
     parser.add_argument("--stop", action="store_true",
@@ -219,7 +222,8 @@ def run(args: argparse.Namespace) -> int:
     # ImitationConfig's field for each imitation option, so an error names the option typed.
     flags = {"--beta-decay-fraction": "beta_decay_fraction", "--beta-start": "beta_start",
              "--contact-weight": "contact_weight", "--contact-weight-distance": "contact_weight_distance_m",
-             "--obstacle-weight": "obstacle_weight", "--obstacle-weight-distance": "obstacle_weight_distance_m"}
+             "--obstacle-weight": "obstacle_weight", "--obstacle-weight-distance": "obstacle_weight_distance_m",
+             "--teacher-filter": "teacher_filter"}
     given = {flag: getattr(args, flag[2:].replace("-", "_")) for flag in flags}
     given = {flag: value for flag, value in given.items() if value is not None}
     if given and not args.imitate:

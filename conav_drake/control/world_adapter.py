@@ -306,6 +306,14 @@ def behind_safety_layer(policy, world, scenario, safety_filter: bool = True, sto
                        StopLayer(world, stop_before_contact_loss()) if stop else None)
 
 
+def stateless_filter_layer(world, config: SafetyFilterConfig, human_source: HumanSource = "truth") -> FilterLayer:
+    """A FilterLayer whose OSQP problems keep no state between ticks (no warm start, fixed rho), so
+    a training run that filters every step gives the same bits when resumed; its only memory is the
+    gait-velocity estimate (`FilterLayer.gait_velocity.memory`), which the run's state saves."""
+    stateless = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False, adaptive_rho=False))
+    return FilterLayer(world, stateless, human_source)
+
+
 class SafetyLayerEnv:
     """A vector env whose actions pass through the safety filter and/or stop before the world
     steps: training with the safety layer in the loop (`conav train --filter --stop`), so the
@@ -326,10 +334,7 @@ class SafetyLayerEnv:
             setattr(self, name, getattr(env, name))
         self.filter_layer = None
         if filter_config is not None:
-            stateless = dataclasses.replace(
-                filter_config, osqp=dataclasses.replace(filter_config.osqp, warm_starting=False, adaptive_rho=False)
-            )
-            self.filter_layer = FilterLayer(self.world, stateless, human_source)
+            self.filter_layer = stateless_filter_layer(self.world, filter_config, human_source)
         self.stop_layer = StopLayer(self.world, stop_config) if stop_config is not None else None
         self._observation: dict[str, np.ndarray] | None = None
 

@@ -15,6 +15,11 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
   `contact_weight_distance_m` counts 1 + contact_weight times. Those steps follow a patient's
   pause (docs/policy.md, session 11): about 0.5 % of the data, where the teacher brakes and a
   plainly averaged student only half-brakes and loses the patient a step later;
+- optionally (`teacher_filter`) the teacher's actions pass through the OSQP safety filter as it
+  is deployed (the scenario's `SafetyFilterConfig.for_scenario`: collision, static-obstacle,
+  contact and speed rows, the Joosse speed table included), so the student learns to move within
+  the limits the layer would impose and the layer, put in front of it, has little to change
+  (docs/policy.md, session 17). The filter reads the true humans, as the ablation's does;
 - likewise (`obstacle_weight` > 0, scenes with furniture) a step with the robot closer than
   `obstacle_weight_distance_m` to a static obstacle (the reward's d_o) counts 1 + obstacle_weight
   times: V2 students given the contact weight began to hit the furniture (docs/policy.md,
@@ -46,6 +51,7 @@ class ImitationConfig:
     contact_weight_distance_m: float = 0.12
     obstacle_weight: float = 0.0  # extra weight of steps with the robot near furniture
     obstacle_weight_distance_m: float = 0.6
+    teacher_filter: bool = False  # the teacher's actions through the deployed OSQP safety filter
 
     def __post_init__(self) -> None:
         from conav_drake.world.policies import SCRIPTED_POLICIES
@@ -69,7 +75,15 @@ class ImitationTrainer(PPOTrainer):
 
         self.imitation = imitation or ImitationConfig()
         super().__init__(env, network, config, total_steps, out_dir, meta={**(meta or {}), "imitation": dataclasses.asdict(self.imitation)})
+        self.world = env.world
         self.teacher = make_policy(self.imitation.teacher, env.world)
+        self.teacher_filter = None
+        if self.imitation.teacher_filter:
+            from conav_drake.control.safety_filter import SafetyFilterConfig
+            from conav_drake.control.world_adapter import SafetyStack, stateless_filter_layer
+
+            self.teacher_filter = stateless_filter_layer(env.world, SafetyFilterConfig.for_scenario(env.world.config))
+            self.teacher = SafetyStack(self.teacher, self.teacher_filter)
         limit = env.world.config.reward.contact_distance_m
         if self.imitation.contact_weight > 0 and self.imitation.contact_weight_distance_m >= limit:
             # A larger distance ends the episode (contact lost), so no step would ever be weighted.
@@ -104,13 +118,24 @@ class ImitationTrainer(PPOTrainer):
     def sample_weight(self, dtype) -> torch.Tensor:
         """(B,) each step's weight in the imitation loss, from the world's true hands-handle and
         robot-obstacle distances."""
-        world, m = self.teacher.world, self.imitation
+        world, m = self.world, self.imitation
         distance = torch.as_tensor(np.linalg.norm(world.hands_offset(), axis=-1), dtype=dtype)
         weight = 1.0 + m.contact_weight * (distance > m.contact_weight_distance_m).to(dtype)
         if m.obstacle_weight > 0:
             near = torch.as_tensor(world.distances()["d_o"] < m.obstacle_weight_distance_m)
             weight = weight + m.obstacle_weight * near.to(dtype)
         return weight
+
+    def state_dict(self) -> dict:
+        state = super().state_dict()
+        if self.teacher_filter is not None:  # the filter's gait-velocity estimate, for an exact resume
+            state["teacher_filter"] = {k: torch.from_numpy(v) for k, v in self.teacher_filter.gait_velocity.memory().items()}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        if self.teacher_filter is not None:
+            self.teacher_filter.gait_velocity.set_memory({k: v.numpy() for k, v in state["teacher_filter"].items()})
 
     def collect_rollout(self) -> dict:
         self._labels, self._weights = [], []

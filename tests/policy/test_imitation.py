@@ -56,9 +56,11 @@ def test_with_beta_one_the_rollout_executes_the_teacher(tmp_path):
     assert torch.equal(batch["actions"], batch["labels"])
 
 
-# With a contact weight, at 2 cm so that some steps of the tiny run count more.
-@pytest.mark.parametrize("weighting", [{}, {"contact_weight": 3.0, "contact_weight_distance_m": 0.02}],
-                         ids=["plain", "contact_weight"])
+# With a contact weight, at 2 cm so that some steps of the tiny run count more; with the teacher
+# behind the filter, whose gait-velocity estimate the trainer state must carry.
+@pytest.mark.parametrize("weighting", [{}, {"contact_weight": 3.0, "contact_weight_distance_m": 0.02},
+                                       {"teacher": "straight", "teacher_filter": True}],
+                         ids=["plain", "contact_weight", "teacher_filter"])
 def test_resume_is_identical_to_an_uninterrupted_run(tmp_path, weighting):
     straight = make_imitation(tmp_path / "a", total_steps=4 * 32, **weighting)
     straight.train(progress=False)
@@ -136,3 +138,27 @@ def test_obstacle_weight_marks_the_steps_near_furniture(tmp_path):
         make_imitation(tmp_path, total_steps=32, obstacle_weight=1.0)
     with pytest.raises(Exception, match="obstacle_weight"):
         ImitationConfig(obstacle_weight=-1.0)
+
+
+def test_a_filtered_teacher_labels_the_filtered_command(tmp_path):
+    from conav_drake.control.safety_filter import SafetyFilterConfig, speed_cap
+    from conav_drake.control.world_adapter import stateless_filter_layer
+    from conav_drake.world.policies import make_policy
+
+    trainer = make_imitation(tmp_path, total_steps=32, teacher="straight", teacher_filter=True, beta_start=1.0, beta_end=1.0)
+    world = trainer.world
+    raw = make_policy("straight", world)
+    # A person 1 m from robot 0's centre: 0.08 m from its disc, within the speed table's 1.2 m.
+    world.human_position[0, 0] = world.robot_position[0] + np.array([1.0, 0.0])
+    world.human_velocity[0] = 0.0
+    observation = world.observe(np.arange(4), reset=False)
+    wanted = raw(observation)
+    expected = stateless_filter_layer(world, SafetyFilterConfig.for_scenario(world.config))(observation, wanted)
+    labelled = trainer.teacher(observation)
+    np.testing.assert_array_equal(labelled, expected)
+    assert np.linalg.norm(wanted[0]) == pytest.approx(1.0)
+    assert np.linalg.norm(labelled[0]) <= speed_cap(1.0, SafetyFilterConfig().speed_limits, 0.08) + 1e-4
+    # The rollout's labels are what the filtered teacher commanded and (beta 1) what the world executed.
+    batch = trainer.collect_rollout()
+    assert torch.equal(batch["actions"], batch["labels"])
+    assert (batch["labels"].norm(dim=-1) < 0.999).any()

@@ -182,6 +182,8 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert "reward.contact_loss_ends_episode: false is for evaluation" in capsys.readouterr().err
     assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--contact-weight", "5"]) == 2
     assert "--contact-weight: applies to --imitate only" in capsys.readouterr().err
+    assert main([*run[:-3], "--out", str(tmp_path / "bad"), "--steps", "64", "--teacher-filter"]) == 2
+    assert "--teacher-filter: applies to --imitate only" in capsys.readouterr().err
     weighted = [*run[:-3], "--out", str(tmp_path / "weighted"), "--steps", "64", "--imitate", "guide", "--no-progress"]
     assert main([*weighted, "--contact-weight", "-5"]) == 2
     assert "--contact-weight: must be in [0.0, 10000.0], got -5.0" in capsys.readouterr().err
@@ -193,6 +195,11 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert main([*weighted, "--contact-weight", "5", "--beta-start", "0.5"]) == 0
     recorded = read_metadata(tmp_path / "weighted" / "policy.safetensors")["training"]["imitation"]
     assert (recorded["contact_weight"], recorded["beta_start"]) == (5.0, 0.5)
+    assert recorded["teacher_filter"] is False
+    filtered = [*run[:-3], "--out", str(tmp_path / "filtered"), "--steps", "64", "--imitate", "straight", "--no-progress"]
+    assert main([*filtered, "--teacher-filter"]) == 0
+    training = read_metadata(tmp_path / "filtered" / "policy.safetensors")["training"]
+    assert training["imitation"]["teacher_filter"] is True and "--teacher-filter" in training["command"]
 
     garbage = tmp_path / "garbage.safetensors"
     garbage.write_bytes(b"not a checkpoint")
