@@ -17,9 +17,9 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
   plainly averaged student only half-brakes and loses the patient a step later;
 - optionally (`teacher_filter`) the teacher's actions pass through the OSQP safety filter as it
   is deployed (the scenario's `SafetyFilterConfig.for_scenario`: collision, static-obstacle,
-  contact and speed rows, the Joosse speed table included), so the student learns to move within
-  the limits the layer would impose and the layer, put in front of it, has little to change
-  (docs/policy.md, session 17). The filter reads the true humans, as the ablation's does;
+  contact and speed rows, the Joosse speed table included): labels within the limits the layer
+  would impose. The filter reads the true humans, as the ablation's does. Two V1 students of it
+  were not kept: the filter still changed what they did (docs/control.md, session 17);
 - likewise (`obstacle_weight` > 0, scenes with furniture) a step with the robot closer than
   `obstacle_weight_distance_m` to a static obstacle (the reward's d_o) counts 1 + obstacle_weight
   times: V2 students given the contact weight began to hit the furniture (docs/policy.md,
