@@ -7,7 +7,9 @@ so all arms face the same episode starts (common random numbers); a cell's resul
 its own settings, never on which worker ran it or in what order, so any pool size, and Ray, give
 the same numbers.
 
-Policies: the scripted `straight` and `orca`, the CasADi `mpc`, and the learned `v1`, `v2`,
+Policies: the scripted `straight` and `orca`, the privileged `guide` and `patient_follow` (they
+read the true humans and hands: V1's imitation teacher and its patient-following half, reference
+arms for what a policy could do), the CasADi `mpc`, and the learned `v1`, `v2`,
 `dsrnn`, `v1_deploy`, `v1_offset`, `v1_ppo`: the shipped models (models/policies/, found from any working directory), or
 the checkpoints AblationConfig.checkpoints names. A learned arm whose checkpoint does not exist
 stops the whole run before any cell starts, with an error naming the policy and the path (no
@@ -44,7 +46,7 @@ from conav_drake.control.world_adapter import EKF_POSITION_AGE_S, EKF_TICK_GAIN
 from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
 from conav_drake.world.config import RewardConfig
 
-SCRIPTED = ("straight", "orca")
+SCRIPTED = ("straight", "orca", "guide", "patient_follow")
 LEARNED = SHIPPED_MODELS
 POLICIES = SCRIPTED + ("mpc",) + LEARNED
 SCENARIOS = ("circle_crossing", "hospital_corridor", "ward_crossing")

@@ -232,3 +232,17 @@ def test_conav_ablate_writes_its_tables_and_plots(tmp_path, capsys):
     assert "| straight |" in printed
     written = {p.name for p in (tmp_path / "out").iterdir()}
     assert {"ablation.json", "ablation.md"} <= written and any(name.endswith(".png") for name in written)
+
+
+def test_the_privileged_reference_arms_run_as_the_world_policies_do():
+    from conav_drake.evaluate import run_episodes, summarize
+    from conav_drake.world.config import scenario_config
+    from conav_drake.world.policies import make_policy
+    from conav_drake.world.world import CoNavWorld
+
+    config = from_dict(AblationConfig, {**TINY, "policies": ["guide", "patient_follow"], "filters": ["off"], "stops": ["off"]})
+    for name in config.policies:
+        cell = run_cell(config, Cell("circle_crossing", 3, name, "off", "off", 3))
+        world = CoNavWorld(scenario_config("circle_crossing", humans=3), 3, seed=config.seed)
+        alone = summarize(run_episodes(world, make_policy(name, world), 3))["metrics"]
+        assert cell["metrics"]["success"] == alone["success"] and cell["metrics"]["path_length_m"] == alone["path_length_m"]
