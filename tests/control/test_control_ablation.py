@@ -199,9 +199,8 @@ def test_crowd_reacts_overrides_every_cell_and_the_shipped_learned_config_loads(
     reacting = run_cell(from_dict(AblationConfig, {**base, "crowd_reacts": True}), cell)["metrics"]
     # A robot driving straight at its goal is run into less often by humans who step aside.
     assert reacting["collision_dynamic"] < ignoring["collision_dynamic"]
-    from conav_drake.config import load_yaml
-
     from conav_drake.commands.ablate import DEFAULT_CONFIG
+    from conav_drake.config import load_yaml
 
     shipped = load_yaml(AblationConfig, str(DEFAULT_CONFIG.parent / "learned.yaml"))
     assert shipped.crowd_reacts is True and "v1" in shipped.policies
