@@ -308,8 +308,9 @@ def behind_safety_layer(policy, world, scenario, safety_filter: bool = True, sto
 
 def stateless_filter_layer(world, config: SafetyFilterConfig, human_source: HumanSource = "truth") -> FilterLayer:
     """A FilterLayer whose OSQP problems keep no state between ticks (no warm start, fixed rho), so
-    a training run that filters every step gives the same bits when resumed; its only memory is the
-    gait-velocity estimate (`FilterLayer.gait_velocity.memory`), which the run's state saves."""
+    a resumed training run does not depend on solver state its checkpoint does not hold; its only
+    memory is the gait-velocity estimate (`FilterLayer.gait_velocity.memory`), which the run's
+    state saves."""
     stateless = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False, adaptive_rho=False))
     return FilterLayer(world, stateless, human_source)
 

@@ -19,7 +19,8 @@ about 90 % of the circle-crossing episodes, so the network first learns to imita
   is deployed (the scenario's `SafetyFilterConfig.for_scenario`: collision, static-obstacle,
   contact and speed rows, the Joosse speed table included): labels within the limits the layer
   would impose. The filter reads the true humans, as the ablation's does. Two V1 students of it
-  were not kept: the filter still changed what they did (docs/control.md, session 17);
+  were not kept: the filter still changed what they did (docs/control.md, session 17). With
+  `conav train --filter` as well, the world then also filters what is executed;
 - likewise (`obstacle_weight` > 0, scenes with furniture) a step with the robot closer than
   `obstacle_weight_distance_m` to a static obstacle (the reward's d_o) counts 1 + obstacle_weight
   times: V2 students given the contact weight began to hit the furniture (docs/policy.md,
@@ -37,7 +38,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from conav_drake.config import check_range
+from conav_drake.config import ConfigError, check_range
 from conav_drake.policy.ppo import PPOTrainer
 
 
@@ -79,6 +80,9 @@ class ImitationTrainer(PPOTrainer):
         self.teacher = make_policy(self.imitation.teacher, env.world)
         self.teacher_filter = None
         if self.imitation.teacher_filter:
+            if "patient_velocity" not in self.keys:  # the rollout keeps the network's observation only
+                raise ValueError(f"teacher_filter: the filter reads the gait velocity (observation "
+                                 f"patient_velocity), which a {network.config.variant} network does not take")
             from conav_drake.control.safety_filter import SafetyFilterConfig
             from conav_drake.control.world_adapter import SafetyStack, stateless_filter_layer
 
@@ -135,6 +139,9 @@ class ImitationTrainer(PPOTrainer):
     def load_state_dict(self, state: dict) -> None:
         super().load_state_dict(state)
         if self.teacher_filter is not None:
+            if "teacher_filter" not in state:  # a run from before the option, which had it off
+                raise ConfigError(f"--resume: the run in {self.out_dir} was started without --teacher-filter; "
+                                  "resume it with the same settings")
             self.teacher_filter.gait_velocity.set_memory({k: v.numpy() for k, v in state["teacher_filter"].items()})
 
     def collect_rollout(self) -> dict:

@@ -20,14 +20,14 @@ def teacher_agreement(trainer: ImitationTrainer, batch: dict) -> float:
     return float(np.mean(np.linalg.norm((mean - batch["labels"]).numpy(), axis=-1)))
 
 
-def make_imitation(out_dir, total_steps, seed=0, observation=None, scenario_name="circle_crossing", **imitation):
+def make_imitation(out_dir, total_steps, seed=0, observation=None, scenario_name="circle_crossing", model="v1", **imitation):
     torch.manual_seed(seed)
     scenario = scenario_config(scenario_name, humans=2, crowd_reacts=True)
     if observation:
         scenario = dataclasses.replace(scenario, observation=dataclasses.replace(scenario.observation, **observation))
     config = PPOConfig(num_envs=4, rollout_steps=8, num_minibatches=2, update_epochs=2, seed=seed, learning_rate=3e-3)
     env = CoNavVectorEnv(scenario, config.num_envs, seed=seed)
-    network = make_network_for(env, "v1", TINY)
+    network = make_network_for(env, model, TINY)
     return ImitationTrainer(env, network, config, total_steps, out_dir, imitation=ImitationConfig(**imitation))
 
 
@@ -162,3 +162,19 @@ def test_a_filtered_teacher_labels_the_filtered_command(tmp_path):
     batch = trainer.collect_rollout()
     assert torch.equal(batch["actions"], batch["labels"])
     assert (batch["labels"].norm(dim=-1) < 0.999).any()
+
+
+def test_a_filtered_teacher_needs_the_gait_velocity_and_a_resume_keeps_the_choice(tmp_path):
+    from conav_drake.config import ConfigError
+
+    with pytest.raises(ValueError, match="teacher_filter: the filter reads the gait velocity"):
+        make_imitation(tmp_path / "dsrnn", total_steps=32, model="dsrnn", teacher="straight", teacher_filter=True)
+    # A trainer state from before the option (its settings lack it: the run had it off).
+    plain = make_imitation(tmp_path / "run", total_steps=2 * 32, teacher="straight")
+    plain.train(progress=False, stop_after_updates=1)
+    state = torch.load(plain.resume_path, weights_only=True)
+    del state["settings"]["imitation"]["teacher_filter"]
+    torch.save(state, plain.resume_path)
+    filtered = make_imitation(tmp_path / "run", total_steps=2 * 32, teacher="straight", teacher_filter=True)
+    with pytest.raises(ConfigError, match="was started without --teacher-filter"):
+        filtered.resume()
