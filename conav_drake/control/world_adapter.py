@@ -193,6 +193,15 @@ class FilterLayer:
                 self.solve_times_s.append(result.solve_time_s)
         return np.stack([result.u for result in results])
 
+    def memory_tensors(self) -> dict:
+        """The gait-velocity estimate as tensors, for a trainer checkpoint (loaded with weights_only)."""
+        import torch
+
+        return {k: torch.from_numpy(v) for k, v in self.gait_velocity.memory().items()}
+
+    def load_memory_tensors(self, tensors: dict) -> None:
+        self.gait_velocity.set_memory({k: v.numpy() for k, v in tensors.items()})
+
     def reset(self, done: np.ndarray) -> None:
         """Restarts the gait-velocity estimate of the finished episodes (their next observation is
         taken as it is), whatever episode ids the world gives next."""
@@ -309,7 +318,7 @@ def behind_safety_layer(policy, world, scenario, safety_filter: bool = True, sto
 def stateless_filter_layer(world, config: SafetyFilterConfig, human_source: HumanSource = "truth") -> FilterLayer:
     """A FilterLayer whose OSQP problems keep no state between ticks (no warm start, fixed rho), so
     a resumed training run does not depend on solver state its checkpoint does not hold; its only
-    memory is the gait-velocity estimate (`FilterLayer.gait_velocity.memory`), which the run's
+    memory is the gait-velocity estimate (`FilterLayer.memory_tensors`), which the run's
     state saves."""
     stateless = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False, adaptive_rho=False))
     return FilterLayer(world, stateless, human_source)
@@ -372,7 +381,7 @@ class SafetyLayerEnv:
         if self.stop_layer is not None:
             state["stop"] = torch.from_numpy(self.stop_layer.stop.memory())
         if self.filter_layer is not None:
-            state["gait_velocity"] = {k: torch.from_numpy(v) for k, v in self.filter_layer.gait_velocity.memory().items()}
+            state["gait_velocity"] = self.filter_layer.memory_tensors()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -384,4 +393,4 @@ class SafetyLayerEnv:
                 raise ConfigError("--resume: this trainer state was saved before the filter read the gait velocity "
                                   "through GaitVelocityEstimate (session 13), so its run read the raw observation; "
                                   "start a new run")
-            self.filter_layer.gait_velocity.set_memory({k: v.numpy() for k, v in state["gait_velocity"].items()})
+            self.filter_layer.load_memory_tensors(state["gait_velocity"])

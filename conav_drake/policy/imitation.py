@@ -133,7 +133,7 @@ class ImitationTrainer(PPOTrainer):
     def state_dict(self) -> dict:
         state = super().state_dict()
         if self.teacher_filter is not None:  # the filter's gait-velocity estimate, for an exact resume
-            state["teacher_filter"] = {k: torch.from_numpy(v) for k, v in self.teacher_filter.gait_velocity.memory().items()}
+            state["teacher_filter"] = self.teacher_filter.memory_tensors()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -142,7 +142,7 @@ class ImitationTrainer(PPOTrainer):
             if "teacher_filter" not in state:  # a run from before the option, which had it off
                 raise ConfigError(f"--resume: the run in {self.out_dir} was started without --teacher-filter; "
                                   "resume it with the same settings")
-            self.teacher_filter.gait_velocity.set_memory({k: v.numpy() for k, v in state["teacher_filter"].items()})
+            self.teacher_filter.load_memory_tensors(state["teacher_filter"])
 
     def collect_rollout(self) -> dict:
         self._labels, self._weights = [], []
