@@ -54,7 +54,8 @@ def critic_values(result: dict) -> list[float | None] | None:
     finite = np.isfinite(values)
     if not finite.any():
         return None
-    return [round(float(v), 4) if ok else None for v, ok in zip(values[np.argmax(finite):], finite[np.argmax(finite):])]
+    first = int(np.argmax(finite))
+    return [round(float(v), 4) if ok else None for v, ok in zip(values[first:], finite[first:])]
 
 
 def run(args: argparse.Namespace) -> int:
