@@ -9,8 +9,11 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	# The CPU torch wheel first, so nothing below can resolve torch to a CUDA build.
-	$(VENV)/bin/python -m pip install --quiet torch==2.13.0
+	# The CPU torch wheel first, so nothing below can resolve torch to a CUDA build: one that pip
+	# finds already (a local wheel or index), else PyTorch's CPU index. PyPI's Linux torch wheel
+	# pulls the CUDA libraries, so the "+cpu" build is named, never a bare version.
+	$(VENV)/bin/python -m pip install --quiet torch==2.13.0+cpu 2>/dev/null || \
+		$(VENV)/bin/python -m pip install --quiet torch==2.13.0+cpu --index-url https://download.pytorch.org/whl/cpu
 	$(VENV)/bin/python -m pip install --quiet -e ".[test]"
 	$(VENV)/bin/python -m pip install --quiet --no-deps pyrvo==0.4.3
 	touch $(STAMP)

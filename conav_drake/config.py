@@ -40,6 +40,21 @@ def check_range(name: str, value: float, low: float | None = None, high: float |
         raise ConfigError(f"{name}: must be in [{lo}, {hi}], got {value!r}")
 
 
+def error_summary(error: BaseException) -> str:
+    """`Type: first sentence` of an exception from a library, for a one-line ConfigError
+    (torch.load's messages run on with advice that does not apply here, e.g. to load with
+    weights_only=False)."""
+    lines = str(error).strip().splitlines()
+    first = lines[0].strip().split(". ")[0] if lines else ""
+    return f"{type(error).__name__}: {first}".rstrip(": ")
+
+
+def check_seed(name: str, value) -> None:
+    """Raises ConfigError unless value is a seed numpy's generators take: an integer >= 0."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ConfigError(f"{name}: must be an integer >= 0, got {value!r}")
+
+
 def check_positive(name: str, value: float) -> None:
     """Raises ConfigError unless value > 0 and finite."""
     if not (math.isfinite(value) and value > 0):
@@ -142,7 +157,7 @@ def from_dict(cls: type[T], data: Any, *, _path: str = "") -> T:
         return cls(**kwargs)
     except ConfigError as error:
         # Prefix range errors from __post_init__ with where they sit in the nesting.
-        if _path and not str(error).startswith(_path):
+        if _path and not str(error).startswith(f"{_path}."):  # "stop_distance_m" is not yet under "stop"
             raise ConfigError(f"{_path}.{error}") from None
         raise
 

@@ -31,7 +31,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, VectorLogSink
 
-from conav_drake.config import ConfigError, check_range
+from conav_drake.config import ConfigError, check_positive, check_range, check_seed
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 from conav_drake.robot import (
     ActuationConfig,
@@ -84,10 +84,10 @@ class CoNavDiagramConfig:
     # with (docs/policy.md). None keeps the scenario's own crowd.react_to_robot (DS-RNN: False).
     crowd_reacts: Optional[bool] = True
     seed: int = 0  # the episode (fast-world reset seed); also seeds the lidar noise
-    # A scripted policy, a shipped model (policy.shipped.SHIPPED_MODELS) or a .safetensors checkpoint. v1_deploy is
-    # v1_ppo trained to arrive under the filter's speed table (docs/policy.md, session 9): with filter and stop on,
-    # 93.5 % success against v1_ppo's 88.0 % (5 humans); alone, v1 and v1_ppo are the better ones.
-    policy: str = "v1_deploy"
+    # A scripted policy, a shipped model (policy.shipped.SHIPPED_MODELS) or a .safetensors checkpoint. v1_layer is
+    # V1 trained for the safety layer (docs/control.md, session 18): with filter and stop on, 96.5 / 85.0 % success
+    # at 5 / 10 humans against v1_deploy's 93.5 / 81.0 %; alone, v1 keeps its patients better.
+    policy: str = "v1_layer"
     filter: bool = True  # the OSQP safety filter between the policy and the base
     stop: bool = True  # the Fig. 8 safety stop
     # Where the stop acts: at 0.20 m, before the EpisodeMonitor ends the episode at 0.25 m (as the
@@ -151,7 +151,10 @@ class CoNavDiagramConfig:
                 raise ConfigError(f"{name}: must be one of {list(allowed)}, got {value!r}")
         if self.patient_model not in (None, "coupled", "paper"):
             raise ConfigError(f"patient_model: must be 'coupled', 'paper' or null, got {self.patient_model!r}")
+        check_seed("seed", self.seed)
         check_range("filter_contact_margin_m", self.filter_contact_margin_m, 0.0, 0.2)
+        for name in ("ekf_acceleration_std_mps2", "ekf_midpoint_std_m"):
+            check_positive(name, getattr(self, name))
         for name in ("detector_crop_x_m", "detector_crop_y_m"):
             check_range(name, getattr(self, name), 0.32, 3.2)
         for name in ("detector_fold_batch_norm", "ekf_predict_to_output_time", "ekf_conservative_position"):
@@ -183,6 +186,10 @@ class CoNavDiagramConfig:
         except ConfigError as error:
             raise ConfigError(f"safety_stop.{error}") from None
 
+    def stop_period(self, dt: float) -> float:
+        """How often the stop checks, given the control tick dt: stop_period_s, or dt when null."""
+        return dt if self.stop_period_s is None else self.stop_period_s
+
 
 def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDiagramConfig:
     """Reads a CoNavDiagramConfig YAML (Drake's typed loader), then applies keyword overrides."""
@@ -199,6 +206,7 @@ def load_diagram_config(path: str | Path | None = None, **overrides) -> CoNavDia
         except (RuntimeError, ValueError, KeyError, TypeError) as error:
             raise ConfigError(f"{path}: {error}") from None
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
+    diagram_scenario(config)  # what needs the scenario's dt is checked now, before any episode runs
     return config
 
 
@@ -300,11 +308,11 @@ def _yaml_problem(path: Path) -> str | None:
     return first_problem(data, CoNavDiagramConfig, "")
 
 
-def episode_world(config: CoNavDiagramConfig):
-    """The fast-world episode (B = 1) this config describes, reset with its seed."""
-    from conav_drake.policy.runner import scenario_for_policy
+def diagram_scenario(config: CoNavDiagramConfig):
+    """The ScenarioConfig this config runs, checked against what the diagram can run (ConfigError
+    naming the field otherwise): the fast-world-only options off, and the periods that must fit
+    the control tick dt."""
     from conav_drake.world.config import scenario_config
-    from conav_drake.world.world import CoNavWorld
 
     scenario = scenario_config(
         config.scenario, humans=config.humans, patient_model=config.patient_model, crowd_reacts=config.crowd_reacts
@@ -319,7 +327,26 @@ def episode_world(config: CoNavDiagramConfig):
     if not scenario.robot.instant_base:
         raise ConfigError("robot.velocity_time_constant_s, robot.max_acceleration_mps2: the fast world's model of "
                           "the base; the diagram's base is the plant itself, so leave them at 0 and null")
-    world = CoNavWorld(scenario_for_policy(scenario, config.policy), 1, config.seed)
+    dt = scenario.dt_s
+    for name in ("lidar_period_s", "front_lidar_period_s"):
+        # A scan at least once per control tick: the EKF and the policy read the latest one.
+        if getattr(config, name) > dt:
+            raise ConfigError(f"{name}: must be at most the control tick dt = {dt} s, got {getattr(config, name)}")
+    if config.stop:
+        stop_period = config.stop_period(dt)
+        ticks_per_stop = dt / stop_period
+        if round(ticks_per_stop) < 1 or abs(ticks_per_stop - round(ticks_per_stop)) > 1e-9:
+            raise ConfigError(f"stop_period_s: must divide the control tick dt = {dt} s (e.g. {dt / 5:g}), "
+                              f"got {stop_period}")
+    return scenario
+
+
+def episode_world(config: CoNavDiagramConfig):
+    """The fast-world episode (B = 1) this config describes, reset with its seed."""
+    from conav_drake.policy.runner import scenario_for_policy
+    from conav_drake.world.world import CoNavWorld
+
+    world = CoNavWorld(scenario_for_policy(diagram_scenario(config), config.policy), 1, config.seed)
     world.reset(seed=config.seed)
     return world
 
@@ -351,9 +378,73 @@ def _robot_selectors(builder, plant, robot):
     return state.get_output_port(), yaw.get_output_port()
 
 
+def _connect(builder, system, **sources) -> None:
+    """Connects each named input port of `system` to its source output port."""
+    for name, source in sources.items():
+        builder.Connect(source, system.GetInputPort(name))
+
+
+def _add_perception(builder, add, config: CoNavDiagramConfig, lidar_model, rear_ranges, base_state):
+    """The rear scan's leg detector and the gait EKF; returns the EKF's patient_estimate port."""
+    from conav_drake.perception.ekf import GaitEkfConfig
+    from conav_drake.perception.patient import PatientTrackerConfig
+    from conav_drake.systems.gait_ekf import GaitEkf
+    from conav_drake.systems.leg_detector import LegDetector
+
+    try:
+        detector = LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S, detector=config.detector,
+                               crop_m=(config.detector_crop_x_m, config.detector_crop_y_m),
+                               fold_batch_norm=config.detector_fold_batch_norm)
+    except ConfigError as error:
+        raise ConfigError(f"detector_crop_x_m / detector_crop_y_m: {error}") from None
+    detector = add("leg_detector", detector)
+    _connect(builder, detector, ranges=rear_ranges)
+    ekf_config = GaitEkfConfig(
+        acceleration_std_mps2=config.ekf_acceleration_std_mps2, midpoint_std_m=config.ekf_midpoint_std_m
+    )
+    ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S,
+                                  config=PatientTrackerConfig(ekf=ekf_config),
+                                  predict_to_output_time=config.ekf_predict_to_output_time,
+                                  conservative_position=config.ekf_conservative_position))
+    _connect(builder, ekf, detections=detector.GetOutputPort("detections"), base_state=base_state)
+    return ekf.GetOutputPort("patient_estimate")
+
+
+def _add_safety_layer(builder, add, config: CoNavDiagramConfig, world, base_lag_s: float, crowd, command,
+                      robot_state, robot_yaw, human_states, patient_estimate):
+    """The OSQP filter and the Fig. 8 stop after `command`, each if the config has it; returns the
+    command the base gets."""
+    from conav_drake.control.safety_filter import SafetyFilterConfig
+    from conav_drake.systems.safety_filter import SafetyFilter
+    from conav_drake.systems.safety_stop import SafetyStop
+
+    scenario = world.config
+    if config.filter:
+        edges = world.edges
+        used = edges.mask[0] if world.layout.has_obstacles else np.zeros(0, dtype=bool)
+        segments = np.stack([edges.start[0][used], edges.end[0][used]], axis=1) if used.any() else np.zeros((0, 2, 2))
+        safety = add("safety_filter", SafetyFilter(
+            # The contact rows predict the handle with the plant's base lag (docs/diagram.md, session 5).
+            dataclasses.replace(SafetyFilterConfig.for_scenario(scenario), contact_margin_m=config.filter_contact_margin_m,
+                                base_lag_s=base_lag_s),
+            scenario.robot.radius_m, crowd.human_radii, crowd.human_present, segments,
+            offset_s=4 * STAGE_OFFSET_S,
+        ))
+        _connect(builder, safety, policy_command=command, robot_state=robot_state, robot_yaw=robot_yaw,
+                 human_states=human_states, patient_estimate=patient_estimate)
+        command = safety.GetOutputPort("velocity_command")
+    if config.stop:
+        # The period was checked against dt by diagram_scenario.
+        stop = add("safety_stop", SafetyStop(config.safety_stop, config.stop_period(scenario.dt_s),
+                                             offset_s=5 * STAGE_OFFSET_S))
+        _connect(builder, stop, velocity_command=command, robot_state=robot_state, robot_yaw=robot_yaw,
+                 patient_estimate=patient_estimate)
+        command = stop.GetOutputPort("velocity_command")
+    return command
+
+
 def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = None, log: bool = True) -> CoNavDiagram:
     """Builds the episode's Diagram; `log` adds VectorLogSinks of the main signals (run_episode needs them)."""
-    from conav_drake.control.safety_filter import SafetyFilterConfig
     from conav_drake.perception.lidar import LidarModel
     from conav_drake.policy.runner import load_any_policy
     from conav_drake.systems.conav_policy import CoNavPolicy
@@ -361,8 +452,6 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
     from conav_drake.systems.episode_monitor import EpisodeMonitor
     from conav_drake.systems.patient_gait import PatientGait
     from conav_drake.systems.planar_lidar import PlanarLidar
-    from conav_drake.systems.safety_filter import SafetyFilter
-    from conav_drake.systems.safety_stop import SafetyStop
 
     world = episode_world(config)
     scenario = world.config
@@ -386,15 +475,16 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
     robot_state, robot_yaw = _robot_selectors(builder, plant, robot)
 
     crowd = add("crowd_generator", CrowdGenerator(world, scene_graph, plant, geometry=config.crowd_geometry))
-    builder.Connect(crowd.get_output_port(1), scene_graph.get_source_pose_port(crowd.source_id))
-    builder.Connect(robot_state, crowd.get_input_port(0))
+    human_states = crowd.GetOutputPort("human_states")
+    builder.Connect(crowd.GetOutputPort("human_poses"), scene_graph.get_source_pose_port(crowd.source_id))
 
     gait = add("patient_gait", PatientGait(
         plant, robot, patient, scenario.patient, dt, seed=config.seed, offset_s=6 * STAGE_OFFSET_S,
     ))
-    builder.Connect(plant.get_body_poses_output_port(), gait.get_input_port(1))
-    builder.Connect(gait.get_output_port(0), plant.get_desired_state_input_port(patient.instance))
-    builder.Connect(gait.get_output_port(1), crowd.get_input_port(1))
+    true_patient = gait.GetOutputPort("patient_state")
+    builder.Connect(gait.GetOutputPort("desired_state"), plant.get_desired_state_input_port(patient.instance))
+    _connect(builder, gait, body_poses=plant.get_body_poses_output_port())
+    _connect(builder, crowd, robot_state=robot_state, patient_state=true_patient)
 
     lidar_model = LidarModel()
     lidars = {}
@@ -407,80 +497,34 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
             plant, scene_graph.model_inspector(), frame, lidar_model, period,
             seed=config.seed * 2 + index, noisy=config.lidar_noise, excluded_bodies=robot.bodies,
         ))
-        builder.Connect(scene_graph.get_query_output_port(), lidar.get_input_port(0))
-        builder.Connect(plant.get_body_poses_output_port(), lidar.get_input_port(1))
+        _connect(builder, lidar, geometry_query=scene_graph.get_query_output_port(),
+                 body_poses=plant.get_body_poses_output_port())
         lidars[name] = lidar
 
     if config.perception == "ekf":
-        from conav_drake.systems.gait_ekf import GaitEkf
-        from conav_drake.systems.leg_detector import LegDetector
-
-        try:
-            detector = LegDetector(lidar_model, config.lidar_period_s, offset_s=STAGE_OFFSET_S, detector=config.detector,
-                                   crop_m=(config.detector_crop_x_m, config.detector_crop_y_m),
-                                   fold_batch_norm=config.detector_fold_batch_norm)
-        except ConfigError as error:
-            raise ConfigError(f"detector_crop_x_m / detector_crop_y_m: {error}") from None
-        detector = add("leg_detector", detector)
-        builder.Connect(lidars["rear_lidar"].get_output_port(0), detector.get_input_port(0))
-        from conav_drake.perception.ekf import GaitEkfConfig
-        from conav_drake.perception.patient import PatientTrackerConfig
-
-        ekf_config = GaitEkfConfig(
-            acceleration_std_mps2=config.ekf_acceleration_std_mps2, midpoint_std_m=config.ekf_midpoint_std_m
-        )
-        tracker = PatientTrackerConfig(ekf=ekf_config)
-        ekf = add("gait_ekf", GaitEkf(config.lidar_period_s, offset_s=2 * STAGE_OFFSET_S, config=tracker,
-                                      predict_to_output_time=config.ekf_predict_to_output_time,
-                                      conservative_position=config.ekf_conservative_position))
-        builder.Connect(detector.get_output_port(0), ekf.get_input_port(0))
-        builder.Connect(plant.get_state_output_port(robot.base_instance), ekf.get_input_port(1))
-        patient_estimate = ekf.get_output_port(0)
+        patient_estimate = _add_perception(builder, add, config, lidar_model, lidars["rear_lidar"].GetOutputPort("ranges"),
+                                           plant.get_state_output_port(robot.base_instance))
     else:
-        patient_estimate = gait.get_output_port(1)
+        patient_estimate = true_patient
     policy = add("conav_policy", CoNavPolicy(
         world,
         lambda observer: load_any_policy(config.policy, observer),
         front_lidar_angles=lidars["front_lidar"].angles,
         offset_s=3 * STAGE_OFFSET_S,
     ))
-    builder.Connect(robot_state, policy.get_input_port(0))
-    builder.Connect(robot_yaw, policy.get_input_port(1))
-    builder.Connect(crowd.get_output_port(0), policy.get_input_port(2))
-    builder.Connect(patient_estimate, policy.get_input_port(3))
+    _connect(builder, policy, robot_state=robot_state, robot_yaw=robot_yaw, human_states=human_states,
+             patient_estimate=patient_estimate)
     if scenario.observation.lidar:
-        builder.Connect(lidars["front_lidar"].get_output_port(0), policy.get_input_port(4))
-    command = policy.get_output_port(0)
+        _connect(builder, policy, front_ranges=lidars["front_lidar"].GetOutputPort("ranges"))
+    policy_command = command = policy.GetOutputPort("velocity_command")
 
-    if config.filter:
-        edges = world.edges
-        used = edges.mask[0] if world.layout.has_obstacles else np.zeros(0, dtype=bool)
-        segments = np.stack([edges.start[0][used], edges.end[0][used]], axis=1) if used.any() else np.zeros((0, 2, 2))
-        safety = add("safety_filter", SafetyFilter(
-            # The contact rows predict the handle with the plant's base lag (docs/diagram.md, session 5).
-            dataclasses.replace(SafetyFilterConfig.for_scenario(scenario), contact_margin_m=config.filter_contact_margin_m,
-                                base_lag_s=base_velocity_time_constant(plant, robot, actuation)),
-            scenario.robot.radius_m, crowd.human_radii, crowd.human_present, segments,
-            offset_s=4 * STAGE_OFFSET_S,
-        ))
-        for port, source in enumerate((command, robot_state, robot_yaw, crowd.get_output_port(0), patient_estimate)):
-            builder.Connect(source, safety.get_input_port(port))
-        command = safety.get_output_port(0)
-    if config.stop:
-        stop_period = dt if config.stop_period_s is None else config.stop_period_s
-        ticks_per_stop = dt / stop_period
-        if round(ticks_per_stop) < 1 or abs(ticks_per_stop - round(ticks_per_stop)) > 1e-9:
-            raise ConfigError(f"stop_period_s: must divide the control tick dt = {dt} s (e.g. {dt / 5:g}), "
-                              f"got {stop_period}")
-        stop = add("safety_stop", SafetyStop(config.safety_stop, stop_period, offset_s=5 * STAGE_OFFSET_S))
-        for port, source in enumerate((command, robot_state, robot_yaw, patient_estimate)):
-            builder.Connect(source, stop.get_input_port(port))
-        command = stop.get_output_port(0)
+    command = _add_safety_layer(builder, add, config, world, base_velocity_time_constant(plant, robot, actuation),
+                                crowd, command, robot_state, robot_yaw, human_states, patient_estimate)
 
     # The patient feels the command the base gets for this tick, as in the fast world (Eq. 8). It
     # samples it at the control tick only: a stop between ticks reaches the patient model at the
     # next tick, within the model's own one-tick reaction lag.
-    builder.Connect(command, gait.get_input_port(0))
+    _connect(builder, gait, robot_velocity=command)
 
     # Base command: [q_d, v_d] with p = 0 gains, so only (vx, vy, 0) matters.
     to_desired = np.zeros((6, 2))
@@ -490,31 +534,19 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
     builder.Connect(base_command.get_output_port(), plant.get_desired_state_input_port(robot.base_instance))
 
     monitor = add("episode_monitor", EpisodeMonitor(world, robot, patient))
-    builder.Connect(robot_state, monitor.get_input_port(0))
-    builder.Connect(crowd.get_output_port(0), monitor.get_input_port(1))
-    builder.Connect(plant.get_body_poses_output_port(), monitor.get_input_port(2))
+    _connect(builder, monitor, robot_state=robot_state, human_states=human_states,
+             body_poses=plant.get_body_poses_output_port())
 
     logs = {}
-    for name, port in () if not log else (
-        ("robot_state", robot_state),
-        ("patient_estimate", patient_estimate),
-        ("human_states", crowd.get_output_port(0)),
-        ("policy_command", policy.get_output_port(0)),
-        ("command", command),
-        ("value", policy.get_output_port(1)),
-    ):
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), publish_period=dt))
-        builder.Connect(port, sink.get_input_port())
-        logs[name] = sink
     if log:
-        true_patient = builder.AddNamedSystem("log_true_patient", VectorLogSink(4, publish_period=dt))
-        builder.Connect(gait.get_output_port(1), true_patient.get_input_port())
-        logs["true_patient"] = true_patient
-    if log and config.filter:
-        for name in ("intervened", "deviation"):
-            sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(1, publish_period=dt))
-            builder.Connect(systems["safety_filter"].GetOutputPort(name), sink.get_input_port())
-            logs[name] = sink
+        logged = {"robot_state": robot_state, "patient_estimate": patient_estimate, "human_states": human_states,
+                  "policy_command": policy_command, "command": command, "value": policy.GetOutputPort("value"),
+                  "true_patient": true_patient}
+        if config.filter:
+            logged.update({name: systems["safety_filter"].GetOutputPort(name) for name in ("intervened", "deviation")})
+        for name, port in logged.items():  # one sample per control tick
+            logs[name] = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), publish_period=dt))
+            builder.Connect(port, logs[name].get_input_port())
 
     visualizer = None
     if meshcat is not None:

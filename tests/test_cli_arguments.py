@@ -55,3 +55,15 @@ def test_every_plot_format_offered_is_one_matplotlib_writes():
 
     supported = plt.figure().canvas.get_supported_filetypes()
     assert {suffix[1:] for suffix in PLOT_SUFFIXES} <= set(supported)
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--episodes", "0"], "--episodes: must be in [1, 10000000], got 0"),
+    (["--batch", "0"], "--batch: must be in [1, 4096], got 0"),
+    (["--humans", "-3"], "humans: must be in [0, 500], got -3"),
+    (["--engine", "drake", "--humans", "-3"], "humans: must be in [0, 500], got -3"),
+])
+def test_evaluate_names_a_bad_count_in_one_line(capsys, flags, message):
+    assert main(["evaluate", "--policy", "straight", "--scenario", "circle_crossing", *flags]) == 2
+    error = capsys.readouterr().err
+    assert message in error and "Traceback" not in error

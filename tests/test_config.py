@@ -95,5 +95,6 @@ def test_the_ablation_knows_every_shipped_model_and_each_names_its_variant():
 
     assert set(LEARNED) == set(SHIPPED_MODELS)
     assert {name: policy_variant(name) for name in SHIPPED_MODELS} == {
-        "v1": "v1", "v2": "v2", "dsrnn": "dsrnn", "v1_deploy": "v1", "v1_offset": "v1", "v1_ppo": "v1"}
+        "v1": "v1", "v2": "v2", "dsrnn": "dsrnn", "v1_deploy": "v1", "v1_offset": "v1", "v1_ppo": "v1",
+        "v1_layer": "v1"}
     assert policy_variant("orca") is None

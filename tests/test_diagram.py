@@ -78,6 +78,28 @@ def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_err
             AddMultibodyPlant(config, DiagramBuilder())
 
 
+def test_values_that_need_the_scenario_are_errors_when_the_config_loads(tmp_path):
+    # Checked by load_diagram_config, before `conav simulate` prints its header or starts Meshcat.
+    path = tmp_path / "diagram.yaml"
+    for text, message in (
+        ("seed: -1\n", r"seed: must be an integer >= 0, got -1"),
+        ("humans: -3\n", r"humans: must be in \[0, 500\], got -3"),
+        ("scenario: nosuch\n", r"nosuch"),
+        ("stop_period_s: 0.07\n", r"stop_period_s: must divide the control tick dt = 0.25 s"),
+        ("lidar_period_s: 100\n", r"lidar_period_s: must be at most the control tick dt = 0.25 s, got 100"),
+        ("front_lidar_period_s: 0.5\n", r"front_lidar_period_s: must be at most the control tick"),
+        ("ekf_midpoint_std_m: 0\n", r"ekf_midpoint_std_m: must be > 0, got 0"),
+        ("ekf_acceleration_std_mps2: -1\n", r"ekf_acceleration_std_mps2: must be > 0, got -1"),
+    ):
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message):
+            load_diagram_config(path)
+    with pytest.raises(ConfigError, match=r"seed: must be an integer"):
+        load_diagram_config(None, seed=True)
+    path.write_text("stop: false\nstop_period_s: 0.07\n")  # no stop, so no stop period to fit
+    assert load_diagram_config(path).stop_period_s == 0.07
+
+
 def test_the_stop_acts_before_the_monitors_contact_loss_and_is_configurable(tmp_path):
     default = CoNavDiagramConfig()
     assert default.safety_stop.stop_distance_m < CONTACT_DISTANCE_M  # else it could never act first
@@ -164,7 +186,10 @@ def test_an_episode_ends_with_an_outcome_and_metrics():
     assert metrics["outcome"] in ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
     # The simulation stopped at the tick that decided the outcome.
     assert metrics["simulated_time_s"] == pytest.approx(metrics["steps"] * 0.25, abs=0.02)
-    assert metrics["real_time_factor"] > 0 and metrics["filter_interventions"] >= 0
+    assert metrics["real_time_factor"] > 0
+    # The straight policy asks for 1 m/s whatever the patient does, so the filter steps in on some
+    # ticks (their contact rows) and, logged once per tick, on no more ticks than the episode had.
+    assert 0 < metrics["filter_interventions"] <= metrics["steps"] + 1
     robot = result["logs"]["robot_state"].data()
     assert np.all(np.isfinite(robot))
 
@@ -264,7 +289,7 @@ def test_drake_episodes_in_worker_processes_match_one_process(tmp_path, capsys):
     assert serial_figures["intervention_rate"] == pooled_figures["intervention_rate"]
     assert main(["evaluate", "--engine", "drake", "--policy", "orca", "--scenario", "circle_crossing",
                  "--workers", "0"]) == 2
-    assert "workers: must be in [1, 256], got 0" in capsys.readouterr().err
+    assert "--workers: must be in [1, 256], got 0" in capsys.readouterr().err
 
 
 def test_the_diagram_config_pickles_with_its_drake_parts():

@@ -3,10 +3,13 @@
 import argparse
 from pathlib import Path
 
-# Written out rather than built from world.policies.SCRIPTED_POLICIES and policy.runner.SHIPPED_MODELS,
-# whose imports would cost every `conav` call about 0.5 s; a test keeps it complete.
+from conav_drake.policy.shipped import SHIPPED_MODELS  # no torch: cheap
+
+SHIPPED_HELP = ", ".join(SHIPPED_MODELS)
+# The scripted policies written out rather than read from world.policies.SCRIPTED_POLICIES, whose
+# import would cost every `conav` call about 0.5 s; a test keeps the list complete.
 POLICY_HELP = ("a scripted policy (straight, orca, patient_follow, path_follow, guide, local_guide), "
-               "a shipped model (v1, v2, dsrnn, v1_deploy, v1_offset, v1_ppo) or a .safetensors checkpoint")
+               f"a shipped model ({SHIPPED_HELP}) or a .safetensors checkpoint")
 
 
 def optional_yes(value: str | None) -> bool | None:

@@ -37,8 +37,13 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                         help="AblationConfig YAML (default: configs/ablation/default.yaml)")
     parser.add_argument("--output-dir", type=output_dir, default=None, help="overrides output_dir of the config")
-    parser.add_argument("--episodes", type=int, default=None, help="overrides episodes (every policy)")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="overrides episodes (every policy; clears the config's episodes_per_policy)")
+    parser.add_argument("--episodes-per-policy", nargs="+", default=None, metavar="POLICY=N",
+                        help="overrides episodes_per_policy, e.g. mpc=20 (after --episodes)")
     parser.add_argument("--workers", type=int, default=None, help="overrides workers (Ray local: CPUs)")
+    parser.add_argument("--crowd-reacts", choices=("yes", "no"), default=None,
+                        help="overrides crowd_reacts: humans who avoid the robot and patient, or DS-RNN's who do not")
     parser.add_argument("--ray", type=ray_address, default=None, metavar="ADDRESS",
                         help="run the cells as Ray tasks: 'local' starts a private Ray instance, else a cluster "
                              "address HOST:PORT (or 'auto', or ray://HOST:PORT)")
@@ -48,6 +53,7 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
+    from conav_drake.commands import optional_yes
     from conav_drake.config import load_yaml
     from conav_drake.control.ablation import AblationConfig, run_grid, write_report
 
@@ -55,8 +61,12 @@ def run(args: argparse.Namespace) -> int:
     overrides = {}
     if args.episodes is not None:
         overrides.update(episodes=args.episodes, episodes_per_policy={})
+    if args.episodes_per_policy is not None:
+        overrides["episodes_per_policy"] = _per_policy(args.episodes_per_policy)
     if args.workers is not None:
         overrides["workers"] = args.workers
+    if args.crowd_reacts is not None:
+        overrides["crowd_reacts"] = optional_yes(args.crowd_reacts)
     if args.output_dir is not None:
         overrides["output_dir"] = str(args.output_dir)
     config = dataclasses.replace(config, **overrides)  # __post_init__ re-validates
@@ -66,3 +76,18 @@ def run(args: argparse.Namespace) -> int:
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0
+
+
+def _per_policy(items: list[str]) -> dict[str, int]:
+    """{"mpc": 20} from ["mpc=20"]; AblationConfig then checks the names and counts."""
+    from conav_drake.config import ConfigError
+
+    counts = {}
+    for item in items:
+        name, _, count = item.partition("=")
+        if not name or not count.strip().isdecimal():
+            raise ConfigError(f"--episodes-per-policy: each item must be POLICY=N with N a whole number, got {item!r}")
+        if name in counts:
+            raise ConfigError(f"--episodes-per-policy: {name!r} is given twice")
+        counts[name] = int(count)
+    return counts

@@ -77,14 +77,12 @@ def run(args: argparse.Namespace) -> int:
     from conav_drake.world.reward import OUTCOME_NAMES
 
     torch.set_num_threads(1)
-    check_range("episodes", args.episodes, 1, 10**7)
+    check_range("--episodes", args.episodes, 1, 10**7)
     if args.batch is not None and (args.engine == "drake" or args.starts == "drake"):
         raise ConfigError("--batch: the fast engine's batch; --engine drake and --starts drake run one episode at a time")
     batch = 64 if args.batch is None else args.batch
-    check_range("batch", batch, 1, 4096)
-    check_range("workers", args.workers, 1, 256)
-    if args.humans is not None and args.humans < 0:
-        raise ConfigError(f"humans: must be >= 0, got {args.humans}")
+    check_range("--batch", batch, 1, 4096)
+    check_range("--workers", args.workers, 1, 256)  # --humans: scenario_config checks it
     crowd_reacts = optional_yes(args.crowd_reacts)
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config

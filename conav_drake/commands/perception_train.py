@@ -11,10 +11,14 @@ from pathlib import Path
 
 from conav_drake.commands import output_file
 
-# The shipped detectors live in the repository's models/perception/, wherever conav is run from.
+# The shipped detectors live in the repository's models/perception/ and a run's checkpoint and log
+# in its out/perception/, wherever conav is run from: a --resume from another directory finds the
+# run it continues instead of starting afresh over the shipped weights.
 REPOSITORY = Path(__file__).resolve().parents[2]
 DEFAULT_WEIGHTS = REPOSITORY / "models" / "perception" / "unet_legs.safetensors"
 DEFAULT_CLASSICAL = REPOSITORY / "models" / "perception" / "classical_legs.json"
+DEFAULT_CHECKPOINT = REPOSITORY / "out" / "perception" / "unet_checkpoint.pt"
+DEFAULT_LOG = REPOSITORY / "out" / "perception" / "unet_train_log.csv"
 
 
 def display_path(path: Path) -> str:
@@ -37,8 +41,10 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--steps", type=int, help="total optimizer steps (overrides the config)")
     parser.add_argument("--weights", type=output_file(), help=f"output: U-Net safetensors (+ .json next to it), default "
                         f"{display_path(DEFAULT_WEIGHTS)}; classical JSON, default {display_path(DEFAULT_CLASSICAL)}")
-    parser.add_argument("--checkpoint", type=Path, default=Path("out/perception/unet_checkpoint.pt"))
-    parser.add_argument("--log", type=Path, default=Path("out/perception/unet_train_log.csv"), help="CSV training log")
+    parser.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT,
+                        help=f"the resumable training state, default {display_path(DEFAULT_CHECKPOINT)}")
+    parser.add_argument("--log", type=Path, default=DEFAULT_LOG,
+                        help=f"CSV training log, default {display_path(DEFAULT_LOG)}")
     parser.add_argument("--resume", action="store_true", help="continue from --checkpoint if it exists")
     parser.add_argument("--stop-after", type=int, help="run at most this many steps now (resume later with --resume)")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")

@@ -7,7 +7,7 @@ import dataclasses
 import platform as host
 from pathlib import Path
 
-from conav_drake.commands import optional_yes, output_dir, seed
+from conav_drake.commands import SHIPPED_HELP, optional_yes, output_dir, seed
 from conav_drake.config import ConfigError
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
@@ -62,7 +62,7 @@ def add_parser(subparsers) -> None:
     start = parser.add_mutually_exclusive_group()
     start.add_argument("--init", type=checkpoint_argument,
                        help="start from this policy checkpoint's weights, a .safetensors path or a shipped model "
-                            "(v1, v2, dsrnn, v1_deploy, v1_offset, v1_ppo; a curriculum stage)")
+                            f"({SHIPPED_HELP}; a curriculum stage)")
     start.add_argument("--warm-start", type=checkpoint_argument, metavar="CHECKPOINT",
                        help="start from another architecture's checkpoint wherever the two agree, e.g. V2 from "
                        "a V1: new inputs get zero weights, new edges a fresh initialisation (checkpoint.warm_start); "
@@ -102,6 +102,9 @@ def add_parser(subparsers) -> None:
                         help="train with the OSQP safety filter in the loop (the world executes the filtered command)")
     parser.add_argument("--stop", action="store_true",
                         help="train with the safety stop in the loop (at 0.20 m, as the ablation's stop arm)")
+    parser.add_argument("--layer-share", type=float, metavar="F",
+                        help="with --filter/--stop: the layer is in front of this share of the environments "
+                             "only (default 1); the rest execute the policy's own actions")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -142,26 +145,14 @@ def training_scenario(args):
     return scenario_for_variant(scenario, args.model)
 
 
-def run(args: argparse.Namespace) -> int:
-    import torch
+def _ppo_config(args: argparse.Namespace):
+    """The PPOConfig of the options; an error names the option typed."""
+    from conav_drake.policy.ppo import PPOConfig
 
-    from conav_drake.config import to_dict
-    from conav_drake.policy.network import parameter_breakdown
-    from conav_drake.policy.ppo import PPOConfig, PPOTrainer, make_network_for
-    from conav_drake.world.envs import CoNavVectorEnv
-
-    if args.steps <= 0:
-        raise ConfigError(f"--steps: must be > 0, got {args.steps}")
-    scenario = training_scenario(args)
-    if args.imitate and args.entropy_coef not in (None, 0.0):  # 0.0, PPO's default, is in recorded commands
-        raise ConfigError("--entropy-coef: applies to PPO only (--imitate trains on the teacher's actions)")
-    if not args.checkpoint_minutes > 0:
-        raise ConfigError(f"--checkpoint-minutes: must be > 0, got {args.checkpoint_minutes}")
-    # PPOConfig's field for each option, so an error names the option typed.
     ppo_flags = {"num_envs": "--num-envs", "learning_rate": "--learning-rate", "update_epochs": "--epochs",
                  "entropy_coef": "--entropy-coef", "torch_threads": "--threads", "checkpoint_every_s": "--checkpoint-minutes"}
     try:
-        config = PPOConfig(
+        return PPOConfig(
             num_envs=args.num_envs,
             learning_rate=args.learning_rate,
             update_epochs=args.epochs,
@@ -173,14 +164,47 @@ def run(args: argparse.Namespace) -> int:
         )
     except ConfigError as error:
         raise flag_error(error, ppo_flags) from None
-    torch.manual_seed(args.seed)
-    env = CoNavVectorEnv(scenario, config.num_envs, seed=args.seed)
+
+
+def _training_env(args: argparse.Namespace, scenario, num_envs: int):
+    """The vector env, with the safety layer in front of it (or of --layer-share of it) when asked."""
+    from conav_drake.world.envs import CoNavVectorEnv
+
+    if args.layer_share is not None and not (args.filter or args.stop):
+        raise ConfigError("--layer-share: applies to --filter and --stop only")
+    env = CoNavVectorEnv(scenario, num_envs, seed=args.seed)
     if args.filter or args.stop:
         from conav_drake.control.safety_filter import SafetyFilterConfig
         from conav_drake.control.safety_stop import stop_before_contact_loss
         from conav_drake.control.world_adapter import SafetyLayerEnv
 
-        env = SafetyLayerEnv(env, SafetyFilterConfig.for_scenario(scenario) if args.filter else None, stop_before_contact_loss() if args.stop else None)
+        filter_config = SafetyFilterConfig.for_scenario(scenario) if args.filter else None
+        stop_config = stop_before_contact_loss() if args.stop else None
+        try:
+            env = SafetyLayerEnv(env, filter_config, stop_config,
+                                 layered_share=1.0 if args.layer_share is None else args.layer_share)
+        except ConfigError as error:  # only the share's own errors are restated for the option
+            raise flag_error(error, {"layered_share": "--layer-share"}) from None
+    return env
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from conav_drake.config import to_dict
+    from conav_drake.policy.network import parameter_breakdown
+    from conav_drake.policy.ppo import PPOTrainer, make_network_for
+
+    if args.steps <= 0:
+        raise ConfigError(f"--steps: must be > 0, got {args.steps}")
+    scenario = training_scenario(args)
+    if args.imitate and args.entropy_coef not in (None, 0.0):  # 0.0, PPO's default, is in recorded commands
+        raise ConfigError("--entropy-coef: applies to PPO only (--imitate trains on the teacher's actions)")
+    if not args.checkpoint_minutes > 0:
+        raise ConfigError(f"--checkpoint-minutes: must be > 0, got {args.checkpoint_minutes}")
+    config = _ppo_config(args)
+    torch.manual_seed(args.seed)
+    env = _training_env(args, scenario, config.num_envs)
     if args.patient_path is None:
         network = make_network_for(env, args.model)
     else:
@@ -196,7 +220,8 @@ def run(args: argparse.Namespace) -> int:
         "model": args.model,
         "scenario": to_dict(scenario),
         "safety_layer": {"filter": bool(args.filter), "stop": bool(args.stop),
-                         **(env.filter_layer.settings() if args.filter else {})},
+                         **(env.filter_layer.settings() if args.filter else {}),
+                         **({"layered_share": env.layered_share} if args.filter or args.stop else {})},
         "machine": f"{_cpu_model()} ({host.machine()}), torch threads {args.threads}",
     }
     if args.init is not None:

@@ -10,7 +10,7 @@ the same numbers.
 Policies: the scripted `straight` and `orca`, the privileged `guide` and `patient_follow` (they
 read the true humans and hands: V1's imitation teacher and its patient-following half, reference
 arms for what a policy could do), the CasADi `mpc`, and the learned `v1`, `v2`,
-`dsrnn`, `v1_deploy`, `v1_offset`, `v1_ppo`: the shipped models (models/policies/, found from any working directory), or
+`dsrnn`, `v1_deploy`, `v1_offset`, `v1_ppo`, `v1_layer`: the shipped models (models/policies/, found from any working directory), or
 the checkpoints AblationConfig.checkpoints names. A learned arm whose checkpoint does not exist
 stops the whole run before any cell starts, with an error naming the policy and the path (no
 partial grid that silently lacks an arm).
@@ -38,7 +38,7 @@ from typing import Literal
 
 import numpy as np
 
-from conav_drake.config import ConfigError, check_range, to_dict
+from conav_drake.config import ConfigError, check_range, check_seed, to_dict
 from conav_drake.control.mpc import MpcConfig
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
@@ -112,6 +112,7 @@ class AblationConfig:
             if name not in POLICIES:
                 raise ConfigError(f"episodes_per_policy: {name!r} is not one of {list(POLICIES)}")
             check_range(f"episodes_per_policy.{name}", count, 1, 10**7)
+        check_seed("seed", self.seed)
         check_range("batch", self.batch, 1, 4096)
         check_range("workers", self.workers, 1, 256)
         check_range("gait_velocity_gain", self.gait_velocity_gain, 1e-6, 1.0)

@@ -259,12 +259,6 @@ class CoNavBatch:
             robot_velocity=state.robot_velocity[None],
         )
 
-    def handle_positions(self) -> np.ndarray:
-        """(B, 2) handles in the world frame."""
-        c, s = np.cos(self.robot_heading), np.sin(self.robot_heading)
-        hx, hy = self.handle_in_base[:, 0], self.handle_in_base[:, 1]
-        return self.robot_position + np.stack([c * hx - s * hy, s * hx + c * hy], axis=1)
-
 
 def _as_mask(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     mask = np.asarray(value)

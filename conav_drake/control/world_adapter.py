@@ -333,13 +333,21 @@ class SafetyLayerEnv:
     filter's OSQP problems are stateless here (no warm start, fixed rho), so a resumed run gives
     the same bits as an uninterrupted one; `state_dict` holds the rest (the last observation, the
     stop's memory, the filter's gait-velocity estimate).
+
+    `layered_share` < 1 puts the layer in front of the first round(share * num_envs) rows only
+    (at least one); the others execute the policy's actions, so one run learns to move both with
+    the layer and without it. The layer still computes every row, so its memory and stats cover
+    rows whose commands it does not apply; only the layered rows' commands reach the world.
     """
 
     def __init__(self, env, filter_config: SafetyFilterConfig | None = None,
-                 stop_config: SafetyStopConfig | None = None, human_source: HumanSource = "truth"):
+                 stop_config: SafetyStopConfig | None = None, human_source: HumanSource = "truth",
+                 layered_share: float = 1.0):
         if filter_config is None and stop_config is None:
             raise ValueError("SafetyLayerEnv: give a filter_config, a stop_config or both")
         self.env, self.world, self.num_envs = env, env.world, env.num_envs
+        self.layered_rows = self.layered_rows_of(layered_share, self.num_envs)
+        self.layered_share = float(layered_share)
         for name in ("single_observation_space", "single_action_space", "observation_space", "action_space", "metadata"):
             setattr(self, name, getattr(env, name))
         self.filter_layer = None
@@ -347,6 +355,17 @@ class SafetyLayerEnv:
             self.filter_layer = stateless_filter_layer(self.world, filter_config, human_source)
         self.stop_layer = StopLayer(self.world, stop_config) if stop_config is not None else None
         self._observation: dict[str, np.ndarray] | None = None
+
+    @staticmethod
+    def layered_rows_of(share: float, num_envs: int) -> np.ndarray:
+        """(num_envs,) whether each row is behind the layer: the first round(share * num_envs),
+        which must be at least one."""
+        check_range("layered_share", share, 0.0, 1.0)
+        count = int(np.floor(share * num_envs + 0.5))
+        if count < 1:
+            raise ConfigError(f"layered_share: {share} of {num_envs} environments puts the layer in front of none; "
+                              f"give at least {1 / num_envs:.3g}")
+        return np.arange(num_envs) < count
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         observation, info = self.env.reset(seed=seed, options=options)
@@ -361,11 +380,13 @@ class SafetyLayerEnv:
     def step(self, actions):
         if self._observation is None:
             raise RuntimeError("SafetyLayerEnv: call reset() before step()")
-        commands = np.asarray(actions, dtype=float)
+        actions = np.asarray(actions, dtype=float)
+        commands = actions
         if self.filter_layer is not None:
             commands = self.filter_layer(self._observation, commands)
         if self.stop_layer is not None:
             commands = self.stop_layer(commands)
+        commands = np.where(self.layered_rows[:, None], commands, actions)
         observation, reward, terminated, truncated, info = self.env.step(commands)
         if self.stop_layer is not None:
             self.stop_layer.reset(terminated | truncated)

@@ -133,10 +133,6 @@ class GaitEkf:
     def velocity(self) -> np.ndarray | None:
         return None if self.state is None else self.state[2:].copy()
 
-    @property
-    def velocity_covariance(self) -> np.ndarray | None:
-        return None if self.covariance is None else self.covariance[2:, 2:].copy()
-
     def reset(self) -> None:
         self.state = self.covariance = None
         self.time_since_update_s = 0.0

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
-from conav_drake.config import ConfigError, check_positive, check_range, first_difference, to_dict
+from conav_drake.config import ConfigError, check_positive, check_range, error_summary, first_difference, to_dict
 from conav_drake.perception.grid import scans_to_grid
 from conav_drake.perception.synthetic import SceneConfig, flatten_frames, leg_label_images, simulate_episodes
 from conav_drake.perception.unet import UNet, UNetConfig, save_unet
@@ -111,7 +111,8 @@ def _load_checkpoint(path: Path, model: UNet, optimizer, config: TrainConfig) ->
         optimizer.load_state_dict(state["optimizer"])
         step, seconds = int(state["step"]), float(state["train_seconds"])
     except (pickle.UnpicklingError, RuntimeError, KeyError, TypeError, ValueError, EOFError, OSError) as error:
-        raise ConfigError(f"{path}: not a checkpoint of this model ({type(error).__name__}: {error})") from None
+        raise ConfigError(f"{path}: not a checkpoint of this model ({error_summary(error)}); "
+                          "move or delete it to start the run afresh") from None
     # A checkpoint written before settings were saved has none to compare.
     difference = first_difference(state.get("settings", {}), _resumable_settings(config))
     if difference:

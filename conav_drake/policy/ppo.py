@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from conav_drake.config import ConfigError, check_positive, check_range, first_difference, to_dict
+from conav_drake.config import ConfigError, check_positive, check_range, error_summary, first_difference, to_dict
 from conav_drake.policy.checkpoint import save_policy
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig, reset_hidden
 from conav_drake.policy.ppo_math import compute_gae, gaussian_entropy, gaussian_log_prob, ppo_loss
@@ -302,8 +302,8 @@ class PPOTrainer:
         try:
             state = torch.load(self.resume_path, weights_only=True)
         except Exception as error:  # torch raises several types for a damaged file
-            raise ConfigError(f"{self.resume_path}: cannot resume from a corrupt trainer state "
-                              f"({type(error).__name__}: {error})") from None
+            raise ConfigError(f"{self.resume_path}: cannot resume from a corrupt trainer state ({error_summary(error)}); "
+                              "move or delete it to start the run afresh") from None
         if "settings" in state:  # trainer states before session 10 did not record them
             difference = first_difference(state["settings"], self.run_settings())
             if difference:

@@ -63,12 +63,12 @@ class CoNavPolicy(LeafSystem):
             self._beams = nearest_beams(np.asarray(front_lidar_angles), wanted)
         humans = world.config.humans
 
-        self.DeclareVectorInputPort("robot_state", 4)
-        self.DeclareVectorInputPort("robot_yaw", 1)
-        self.DeclareVectorInputPort("human_states", 4 * humans)
-        self.DeclareVectorInputPort("patient_estimate", 4)
+        self._robot_state_input = self.DeclareVectorInputPort("robot_state", 4)
+        self._robot_yaw_input = self.DeclareVectorInputPort("robot_yaw", 1)
+        self._human_states_input = self.DeclareVectorInputPort("human_states", 4 * humans)
+        self._patient_estimate_input = self.DeclareVectorInputPort("patient_estimate", 4)
         if self._uses_lidar:
-            self.DeclareVectorInputPort("front_ranges", len(front_lidar_angles))
+            self._front_ranges_input = self.DeclareVectorInputPort("front_ranges", len(front_lidar_angles))
         # The policy and the observer world are calculators kept on the system; what they remember
         # between ticks (the recurrent state, the unseen-human belief) is numeric context state.
         self._observer = observer
@@ -110,12 +110,12 @@ class CoNavPolicy(LeafSystem):
     @timed
     def _tick(self, context, state) -> None:
         world = self._observer
-        robot = self.get_input_port(0).Eval(context)
-        humans = self.get_input_port(2).Eval(context).reshape(-1, 4)
+        robot = self._robot_state_input.Eval(context)
+        humans = self._human_states_input.Eval(context).reshape(-1, 4)
         world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
-        world.robot_heading[0] = self.get_input_port(1).Eval(context)[0]
+        world.robot_heading[0] = self._robot_yaw_input.Eval(context)[0]
         world.human_position[0], world.human_velocity[0] = humans[:, :2], humans[:, 2:]
-        patient = self.get_input_port(3).Eval(context)
+        patient = self._patient_estimate_input.Eval(context)
         world.patient_velocity[0] = patient[2:]
         position = patient_position(patient)
         world.patient_position[0] = position if position is not None else world.handle_position()[0]
@@ -124,7 +124,7 @@ class CoNavPolicy(LeafSystem):
         started = state.get_mutable_discrete_state(self._started)
         observation = world.observe(np.array([0]), reset=not bool(started.get_value()[0]))
         if self._uses_lidar:
-            ranges = self.get_input_port(4).Eval(context)[self._beams][None]
+            ranges = self._front_ranges_input.Eval(context)[self._beams][None]
             observation["lidar"] = lidar_features(ranges, world.robot_heading[:1], world.config.observation).astype(np.float32)
         belief.set_value(world.last_seen[0].ravel())
         started.set_value([1.0])

@@ -81,8 +81,8 @@ class CrowdGenerator(LeafSystem):
         self._frames = self._register_geometry(scene_graph, plant)
         self._scratch_pose = RigidTransform()
 
-        self.DeclareVectorInputPort("robot_state", 4)
-        self.DeclareVectorInputPort("patient_state", 4)
+        self._robot_state_input = self.DeclareVectorInputPort("robot_state", 4)
+        self._patient_state_input = self.DeclareVectorInputPort("patient_state", 4)
         # The crowd's mutable state is numeric context state; the world object is only the
         # calculator it is loaded into (so context copies stay cheap and independent).
         self._scratch = copy.deepcopy(world)
@@ -186,8 +186,8 @@ class CrowdGenerator(LeafSystem):
             world.human_position = world.human_position + dt * world.human_velocity
             world.steps += 1
             world.update_human_goals()
-        robot = self.get_input_port(0).Eval(context)
-        patient = self.get_input_port(1).Eval(context)
+        robot = self._robot_state_input.Eval(context)
+        patient = self._patient_state_input.Eval(context)
         world.robot_position[0], world.robot_velocity[0] = robot[:2], robot[2:]
         world.patient_position[0], world.patient_velocity[0] = patient[:2], patient[2:]
         world.human_velocity = world.crowd_velocities()

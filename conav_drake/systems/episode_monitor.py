@@ -42,9 +42,9 @@ class EpisodeMonitor(LeafSystem):
         self._hands = (patient.hands_frame.body().index(), patient.hands_frame.GetFixedPoseInBodyFrame())
         humans = config.humans
 
-        self.DeclareVectorInputPort("robot_state", 4)
-        self.DeclareVectorInputPort("human_states", 4 * humans)
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._robot_state_input = self.DeclareVectorInputPort("robot_state", 4)
+        self._human_states_input = self.DeclareVectorInputPort("human_states", 4 * humans)
+        self._body_poses_input = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._outcome = self.DeclareDiscreteState(1)
         self._reward = self.DeclareDiscreteState(1)
         start_distance = float(np.linalg.norm(world.robot_goal[0] - world.robot_position[0]))
@@ -57,9 +57,9 @@ class EpisodeMonitor(LeafSystem):
 
     def distances(self, context) -> dict[str, float]:
         """The reward's distances now (d_min, d_pr, d_o, d_goal)."""
-        robot = self.get_input_port(0).Eval(context)
-        humans = self.get_input_port(1).Eval(context).reshape(-1, 4)
-        poses = self.get_input_port(2).Eval(context)
+        robot = self._robot_state_input.Eval(context)
+        humans = self._human_states_input.Eval(context).reshape(-1, 4)
+        poses = self._body_poses_input.Eval(context)
         handle = (poses[int(self._handle[0])] @ self._handle[1]).translation()[:2]
         hands = (poses[int(self._hands[0])] @ self._hands[1]).translation()[:2]
         d = reward_distances(
@@ -77,7 +77,7 @@ class EpisodeMonitor(LeafSystem):
         metrics = state.get_mutable_discrete_state(self._metrics)
         steps, min_distance, intimate, path, previous_goal = metrics.get_value()
         steps += 1
-        position = self.get_input_port(0).Eval(context)[:2]
+        position = self._robot_state_input.Eval(context)[:2]
         last = state.get_mutable_discrete_state(self._last_position)
         path += float(np.linalg.norm(position - last.get_value()))
         last.set_value(position)

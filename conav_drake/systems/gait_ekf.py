@@ -79,8 +79,8 @@ class GaitEkf(LeafSystem):
         self._conservative = bool(conservative_position)
         self._handle = np.asarray(platform.HANDLE_IN_BASE[:2])  # in {R}, as the tracker's positions
         self._reach = np.array([platform.PATIENT_REACH_M, 0.0])  # pelvis to hands, in {R}
-        self.DeclareVectorInputPort("detections", 3 * max_legs)
-        self.DeclareVectorInputPort("base_state", 6)
+        self._detections_input = self.DeclareVectorInputPort("detections", 3 * max_legs)
+        self._base_state_input = self.DeclareVectorInputPort("base_state", 6)
         # The tracker is a calculator; its memory (the EKF's state, covariance, time since the last
         # update, last NIS) is numeric context state: Drake deep-copies abstract state per update.
         self._tracker = PatientTracker(config or PatientTrackerConfig())
@@ -103,9 +103,9 @@ class GaitEkf(LeafSystem):
     def _tick(self, context, state) -> None:
         track = state.get_mutable_discrete_state(self._track)
         tracker = _load_track(track.get_value(), self._tracker)
-        slots = self.get_input_port(0).Eval(context).reshape(-1, 3)
+        slots = self._detections_input.Eval(context).reshape(-1, 3)
         valid = np.all(np.isfinite(slots), axis=1)
-        base = self.get_input_port(1).Eval(context)
+        base = self._base_state_input.Eval(context)
         pose = base[:3]
         last = state.get_mutable_discrete_state(self._last_pose)
         if np.all(np.isfinite(last.get_value())):

@@ -46,7 +46,7 @@ class LegDetector(LeafSystem):
             raise ValueError(f"period_s: must be > 0, got {period_s}")
         self._detector = load_detector(detector, lidar, crop_m, fold_batch_norm)
         self._max_legs = max_legs
-        self.DeclareVectorInputPort("ranges", len(lidar.angles))
+        self._ranges_input = self.DeclareVectorInputPort("ranges", len(lidar.angles))
         self._detections = self.DeclareDiscreteState(np.full(3 * max_legs, np.nan))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, offset_s, self._tick)
         self.DeclareForcedUnrestrictedUpdateEvent(self._tick)  # ExecuteForcedEvents: detect now
@@ -58,7 +58,7 @@ class LegDetector(LeafSystem):
 
     @timed
     def _tick(self, context, state) -> None:
-        (found,) = self._detector.detect(self.get_input_port(0).Eval(context)[None])
+        (found,) = self._detector.detect(self._ranges_input.Eval(context)[None])
         order = np.argsort(-found.scores)[: self._max_legs]  # the most confident first
         slots = np.full((self._max_legs, 3), np.nan)
         slots[: len(order), :2] = found.positions[order]

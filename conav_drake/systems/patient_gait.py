@@ -68,8 +68,8 @@ class PatientGait(LeafSystem):
         self._hands = (patient.hands_frame.body().index(), patient.hands_frame.GetFixedPoseInBodyFrame())
         self._pelvis = int(patient.pelvis_body.index())
 
-        self.DeclareVectorInputPort("robot_velocity", 2)
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._robot_velocity_input = self.DeclareVectorInputPort("robot_velocity", 2)
+        self._body_poses_input = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         # The model's memory (felt-velocity lag buffer, pause timer) is numeric context state.
         template = PatientState.zeros(1, config)
         self._lag_shape = template.lagged_robot_velocity.shape
@@ -93,10 +93,10 @@ class PatientGait(LeafSystem):
         return poses[int(body)] @ offset
 
     def _tick(self, context, state) -> None:
-        poses = self.get_input_port(1).Eval(context)
+        poses = self._body_poses_input.Eval(context)
         handle = self._pose(poses, self._handle).translation()[:2]
         hands = self._pose(poses, self._hands).translation()[:2]
-        robot_velocity = self.get_input_port(0).Eval(context)
+        robot_velocity = self._robot_velocity_input.Eval(context)
         stored_rng = state.get_mutable_discrete_state(self._rng)
         rng = load_rng(stored_rng.get_value(), self._scratch_rng)
         memory = state.get_mutable_discrete_state(self._memory)
@@ -118,7 +118,7 @@ class PatientGait(LeafSystem):
 
     def _calc_desired_state(self, context, output) -> None:
         # Evaluated at every plant step (it reads the poses): kept to the few operations it needs.
-        poses = self.get_input_port(1).Eval(context)
+        poses = self._body_poses_input.Eval(context)
         heading = _yaw(poses[self._base])
         yaw = _yaw(poses[self._pelvis])
         velocity = context.get_discrete_state(self._velocity).get_value()
@@ -132,7 +132,7 @@ class PatientGait(LeafSystem):
         output.SetFromVector([0.0, 0.0, 0.0, hips[0], hips[1], velocity[0], velocity[1], YAW_GAIN_PER_S * yaw_error, 0.0, 0.0])
 
     def _calc_patient_state(self, context, output) -> None:
-        poses = self.get_input_port(1).Eval(context)
+        poses = self._body_poses_input.Eval(context)
         hands = self._pose(poses, self._hands).translation()[:2]
         output.SetFromVector([*hands, *context.get_discrete_state(self._velocity).get_value()])
 

@@ -55,8 +55,8 @@ class PlanarLidar(LeafSystem):
         self._slicer = SceneSlicer(scene_graph_inspector, excluded)
         beams = len(self._angles)
 
-        self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._geometry_query_input = self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
+        self._body_poses_input = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._ranges = self.DeclareDiscreteState(np.full(beams, self._model.range_max_m))
         self._pose = self.DeclareDiscreteState(3)
         # The noise RNG's state is numeric (rng_state): Drake deep-copies abstract state per update.
@@ -77,12 +77,12 @@ class PlanarLidar(LeafSystem):
         return self._model
 
     def lidar_pose_in_world(self, context) -> RigidTransform:
-        body_poses = self.get_input_port(1).Eval(context)
+        body_poses = self._body_poses_input.Eval(context)
         return body_poses[int(self._body_index)] @ self._X_BL
 
     @timed
     def _scan(self, context, state) -> None:
-        query = self.get_input_port(0).Eval(context)
+        query = self._geometry_query_input.Eval(context)
         X_WL = self.lidar_pose_in_world(context)
         pose = planar_pose(X_WL)  # (x, y, yaw) in the scan plane
         section = self._slicer.slice(query, X_WL.translation()[2])

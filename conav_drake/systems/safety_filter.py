@@ -46,11 +46,11 @@ class SafetyFilter(LeafSystem):
         self._present = np.asarray(human_present, dtype=bool)
         self._segments = np.asarray(obstacle_segments, dtype=float).reshape(-1, 2, 2)
         humans = len(self._radii)
-        self.DeclareVectorInputPort("policy_command", 2)
-        self.DeclareVectorInputPort("robot_state", 4)
-        self.DeclareVectorInputPort("robot_yaw", 1)
-        self.DeclareVectorInputPort("human_states", 4 * humans)
-        self.DeclareVectorInputPort("patient_estimate", 4)
+        self._policy_command_input = self.DeclareVectorInputPort("policy_command", 2)
+        self._robot_state_input = self.DeclareVectorInputPort("robot_state", 4)
+        self._robot_yaw_input = self.DeclareVectorInputPort("robot_yaw", 1)
+        self._human_states_input = self.DeclareVectorInputPort("human_states", 4 * humans)
+        self._patient_estimate_input = self.DeclareVectorInputPort("patient_estimate", 4)
         # The OSQP workspace is set up once and kept on the system: it is a solver cache (warm
         # start), not state; every tick's result depends only on the ports (up to OSQP's tolerance).
         self._solver = OsqpSafetyFilter(config)
@@ -68,13 +68,13 @@ class SafetyFilter(LeafSystem):
         return float(context.get_discrete_state(self._solve_time).get_value()[0])
 
     def state_from_ports(self, context) -> CoNavState:
-        robot = self.get_input_port(1).Eval(context)
-        humans = self.get_input_port(3).Eval(context).reshape(-1, 4)
-        patient = self.get_input_port(4).Eval(context)
+        robot = self._robot_state_input.Eval(context)
+        humans = self._human_states_input.Eval(context).reshape(-1, 4)
+        patient = self._patient_estimate_input.Eval(context)
         position = patient_position(patient)
         return CoNavState(
             robot_position=robot[:2],
-            robot_heading=float(self.get_input_port(2).Eval(context)[0]),
+            robot_heading=float(self._robot_yaw_input.Eval(context)[0]),
             robot_radius=self._robot_radius,
             human_positions=humans[:, :2],
             human_velocities=humans[:, 2:],
@@ -88,7 +88,7 @@ class SafetyFilter(LeafSystem):
 
     @timed
     def _tick(self, context, state) -> None:
-        result = self._solver.filter(self.state_from_ports(context), self.get_input_port(0).Eval(context))
+        result = self._solver.filter(self.state_from_ports(context), self._policy_command_input.Eval(context))
         state.get_mutable_discrete_state(self._command).set_value(result.u)
         state.get_mutable_discrete_state(self._intervened).set_value([float(result.intervened)])
         state.get_mutable_discrete_state(self._deviation).set_value([result.deviation_mps])

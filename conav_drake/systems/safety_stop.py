@@ -36,10 +36,10 @@ class SafetyStop(LeafSystem):
         super().__init__()
         if period_s <= 0:
             raise ValueError(f"period_s: must be > 0, got {period_s}")
-        self.DeclareVectorInputPort("velocity_command", 2)
-        self.DeclareVectorInputPort("robot_state", 4)
-        self.DeclareVectorInputPort("robot_yaw", 1)
-        self.DeclareVectorInputPort("patient_estimate", 4)
+        self._velocity_command_input = self.DeclareVectorInputPort("velocity_command", 2)
+        self._robot_state_input = self.DeclareVectorInputPort("robot_state", 4)
+        self._robot_yaw_input = self.DeclareVectorInputPort("robot_yaw", 1)
+        self._patient_estimate_input = self.DeclareVectorInputPort("patient_estimate", 4)
         # The state machine's memory is numeric context state: [stopped, ticks in contact].
         self._logic = StopLogic(config, batch_size=1)
         self._memory = self.DeclareDiscreteState(2)
@@ -61,17 +61,17 @@ class SafetyStop(LeafSystem):
         at the base's measured velocity and at the incoming command, which the measured velocity lags
         by the base's time constant (0 without an estimate). The handle moves with the base's linear
         velocity (a turning base adds w x r; our policies do not turn it)."""
-        robot = self.get_input_port(1).Eval(context)
-        yaw = float(self.get_input_port(2).Eval(context)[0])
+        robot = self._robot_state_input.Eval(context)
+        yaw = float(self._robot_yaw_input.Eval(context)[0])
         if not (np.all(np.isfinite(robot)) and math.isfinite(yaw)):
             # Without the robot's pose d_pr is unknown, and "no estimate" would only stop the base.
             raise ValueError(f"SafetyStop: robot_state and robot_yaw must be finite, got {robot.tolist()}, {yaw}")
-        hands = patient_position(self.get_input_port(3).Eval(context))
+        hands = patient_position(self._patient_estimate_input.Eval(context))
         if hands is None:
             return math.inf, 0.0
         offset = robot[:2] + rotate(np.array([yaw]), np.asarray(HANDLE_IN_BASE[:2]))[0] - hands
         if command is None:
-            command = self.get_input_port(0).Eval(context)
+            command = self._velocity_command_input.Eval(context)
         rates = growth_rates(np.stack([offset, offset]), np.stack([robot[2:4], command]))
         return float(np.linalg.norm(offset)), float(rates.max())
 
@@ -80,7 +80,7 @@ class SafetyStop(LeafSystem):
         logic = self._logic
         memory = state.get_mutable_discrete_state(self._memory)
         logic.set_memory(memory.get_value())
-        command = self.get_input_port(0).Eval(context)
+        command = self._velocity_command_input.Eval(context)
         distance, growth = self._contact(context, command)
         decision = logic.step(np.array([distance]), command[None], np.array([growth]))
         state.get_mutable_discrete_state(self._command).set_value(decision.commands[0])

@@ -343,6 +343,11 @@ class RewardConfig:
     # who pauses (docs/policy.md, session 8).
     contact_strain_factor: float = 0.0
     contact_strain_distance_m: float = 0.10
+    # Not in the paper (0: Eq. 5 / 6 as printed). A training option: every step that ends in no
+    # collision, contact loss or goal costs this much, so PPO prefers a quick arrival to a slow one.
+    # Eq. 5's progress term pays the same for a path walked slowly or fast, and only the discount
+    # tells the two apart (docs/control.md, session 18).
+    time_cost_per_step: float = 0.0
     # True: contact loss ends the episode as a failure (our protocol). False: the paper's counting,
     # success = 100 - collisions - timeouts with contact loss reported beside it (its V1 row at 5
     # humans sums to 118 %), so the episode goes on after a loss and the world records it
@@ -353,6 +358,7 @@ class RewardConfig:
     def __post_init__(self) -> None:
         check_positive("contact_distance_m", self.contact_distance_m)
         check_range("contact_strain_factor", self.contact_strain_factor, 0.0, 100.0)
+        check_range("time_cost_per_step", self.time_cost_per_step, 0.0, 10.0)
         check_range("contact_strain_distance_m", self.contact_strain_distance_m, 0.0, self.contact_distance_m)
         check_range("static_distance_m", self.static_distance_m, 0.0, 5.0)
         check_range("discomfort_distance_m", self.discomfort_distance_m, 0.0, 5.0)

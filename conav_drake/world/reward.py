@@ -51,8 +51,8 @@ def paper_reward(
     d_goal_previous: np.ndarray,
     goal_tolerance_m: float,
 ) -> np.ndarray:
-    """Eq. 6 (Eq. 5 when d_o is inf) for each episode (B,), plus the contact strain term when
-    config.contact_strain_factor > 0 (not the paper's; RewardConfig)."""
+    """Eq. 6 (Eq. 5 when d_o is inf) for each episode (B,), plus the contact strain and time cost
+    terms when their factors are > 0 (not the paper's; RewardConfig)."""
     collision, contact_loss, static, goal = _terminal(config, d_min, d_pr, d_o, d_goal, goal_tolerance_m)
     reward = np.select(
         [collision, contact_loss, static, (d_min > 0.0) & (d_min < config.discomfort_distance_m), goal],
@@ -65,11 +65,13 @@ def paper_reward(
         ],
         default=config.progress_factor * (d_goal_previous - d_goal),
     )
+    # Every step but those four pays these, a timeout's last one too (the reward sees no step count).
+    ends = collision | contact_loss | static | goal
     if config.contact_strain_factor > 0.0:
-        # Every step but those four pays it, a timeout's last one too (the reward sees no step count).
-        ends = collision | contact_loss | static | goal
         strain = np.maximum(d_pr - config.contact_strain_distance_m, 0.0)
         reward = reward - np.where(ends, 0.0, config.contact_strain_factor * strain)
+    if config.time_cost_per_step > 0.0:
+        reward = reward - np.where(ends, 0.0, config.time_cost_per_step)
     return reward
 
 

@@ -78,7 +78,9 @@ def test_a_grid_whose_layer_would_steer_into_furniture_stops_before_it_starts(ov
     "override, field",
     [({"policies": ["teleport"]}, "policies"), ({"filters": ["cbf"]}, "filters"),
      ({"scenarios": ["moon"]}, "scenarios"), ({"episodes": 0}, "episodes"),
-     ({"stops": ["maybe"]}, "stops")],
+     ({"stops": ["maybe"]}, "stops"), ({"seed": -1}, r"seed: must be an integer >= 0"),
+     # A nested config's error names its place, even where the field's name starts like it.
+     ({"stop": {"stop_distance_m": -1}}, r"^stop\.stop_distance_m: must be > 0")],
 )
 def test_bad_config_fields_are_named(override, field):
     with pytest.raises(ConfigError, match=field):
@@ -220,6 +222,7 @@ def test_every_shipped_ablation_config_loads_and_the_default_is_the_issues_grid(
     assert (default.filters, default.stops, default.humans) == (["off", "osqp"], ["off", "on"], [5, 10, 17])
     assert set(default.scenarios) == {"circle_crossing", "hospital_corridor"}
     assert default.episodes == 500 and default.workers == 2
+    assert default.crowd_reacts is True  # the shipped policies' crowd; --crowd-reacts no for DS-RNN's
     assert len(cells_of(default)) == len(default.policies) * 2 * 2 * 3 * 2
 
 
@@ -231,6 +234,24 @@ def test_conav_ablate_writes_its_tables_and_plots(tmp_path, capsys):
     assert "| straight |" in printed
     written = {p.name for p in (tmp_path / "out").iterdir()}
     assert {"ablation.json", "ablation.md"} <= written and any(name.endswith(".png") for name in written)
+
+
+def test_conav_ablate_overrides_the_episodes_per_policy_and_the_crowd(tmp_path, capsys):
+    path = tmp_path / "ablation.yaml"
+    path.write_text(json.dumps({**TINY, "policies": ["straight", "orca"], "filters": ["off"], "humans": [2],
+                                "episodes_per_policy": {"orca": 4}}))
+    out = tmp_path / "out"
+    argv = ["ablate", "--config", str(path), "--output-dir", str(out), "--episodes", "2"]
+    assert cli.main([*argv, "--episodes-per-policy", "orca=1", "--crowd-reacts", "yes"]) == 0
+    report = json.loads((out / "ablation.json").read_text())
+    assert sorted((c["cell"]["policy"], c["episodes"]) for c in report["cells"]) == [("orca", 1), ("straight", 2)]
+    assert report["config"]["crowd_reacts"] is True
+    capsys.readouterr()
+    for items, message in ((["orca"], "each item must be POLICY=N"), (["orca=x"], "each item must be POLICY=N"),
+                           (["teleport=3"], "episodes_per_policy: 'teleport' is not one of"),
+                           (["orca=1", "orca=2"], "'orca' is given twice")):
+        assert cli.main([*argv, "--episodes-per-policy", *items]) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_the_privileged_reference_arms_run_as_the_world_policies_do():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conav_drake.cli import main
+from conav_drake.config import ConfigError
 from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import stop_before_contact_loss
 from conav_drake.control.world_adapter import EKF_POSITION_AGE_S, EKF_TICK_GAIN, SafetyLayerEnv
@@ -59,4 +60,40 @@ def test_train_cli_with_filter_and_stop_records_them(tmp_path):
     assert json.dumps(command)
     # What the filter does beyond its defaults is part of the run's settings, so --resume checks it.
     assert training["safety_layer"] == {"filter": True, "stop": True, "gait_velocity_gain": EKF_TICK_GAIN,
-                                        "patient_position_age_s": EKF_POSITION_AGE_S, "base_lag_s": 0.0}
+                                        "patient_position_age_s": EKF_POSITION_AGE_S, "base_lag_s": 0.0,
+                                        "layered_share": 1.0}
+
+
+def test_a_layered_share_filters_its_rows_only():
+    env = make_env(filter_config=SafetyFilterConfig(), layered_share=0.25)  # rows 0 and 1 of 8
+    assert env.layered_rows.tolist() == [True] * 2 + [False] * 6
+    env.reset(seed=3)
+    raw = np.tile([3.0, 0.0], (env.num_envs, 1))
+    safe = env.step(raw)[4]["safe_action"]
+    assert np.all(np.linalg.norm(safe[:2], axis=-1) <= 1.0 + 1e-4)
+    np.testing.assert_array_equal(safe[2:], raw[2:])  # the world caps these itself
+    with pytest.raises(ConfigError, match="layered_share"):
+        make_env(filter_config=SafetyFilterConfig(), layered_share=1.5)
+    with pytest.raises(ConfigError, match=r"layered_share: 0.05 of 8 environments puts the layer in front of none"):
+        make_env(filter_config=SafetyFilterConfig(), layered_share=0.05)
+
+
+def test_train_cli_records_a_layer_share_and_refuses_it_alone(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--model", "v1", "--humans", "3", "--steps", "64", "--num-envs", "2", "--filter",
+                 "--layer-share", "0.5", "--out", str(out), "--no-progress"]) == 0
+    from conav_drake.policy.checkpoint import read_metadata
+
+    assert read_metadata(out / "policy.safetensors")["training"]["safety_layer"]["layered_share"] == 0.5
+    capsys.readouterr()
+    for flags, message in ((["--layer-share", "0.5"], "--layer-share: applies to --filter and --stop only"),
+                           (["--filter", "--layer-share", "2"], "--layer-share: must be in [0.0, 1.0], got 2.0"),
+                           (["--filter", "--layer-share", "0.1"], "--layer-share: 0.1 of 2 environments")):
+        assert main(["train", "--model", "v1", "--steps", "64", "--num-envs", "2", *flags,
+                     "--out", str(tmp_path / "x")]) != 0
+        assert message in capsys.readouterr().err
+    # The share is part of the run's settings, so a resume cannot change it.
+    argv = ["train", "--model", "v1", "--humans", "3", "--steps", "64", "--num-envs", "2", "--filter",
+            "--out", str(out), "--no-progress", "--resume"]
+    assert main(argv) == 2
+    assert "started with safety_layer.layered_share = 0.5, not 1.0" in capsys.readouterr().err

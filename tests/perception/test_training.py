@@ -51,8 +51,9 @@ def test_resuming_reproduces_an_uninterrupted_run(tmp_path):
 
 def test_a_corrupt_checkpoint_is_reported(tmp_path):
     (tmp_path / "run.pt").write_bytes(b"garbage")
-    with pytest.raises(ConfigError, match="not a checkpoint"):
+    with pytest.raises(ConfigError, match="not a checkpoint of this model .*; move or delete it") as raised:
         train(tmp_path, 5, resume=True)
+    assert "\n" not in str(raised.value) and "weights_only" not in str(raised.value)  # one line, not torch's advice
 
 
 def test_resuming_with_other_settings_is_refused(tmp_path):

@@ -222,4 +222,6 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     assert "not allowed with argument" in capsys.readouterr().err
     (tmp_path / "run" / "trainer_state.pt").write_bytes(b"damaged")
     assert main([*run, "--steps", "64", "--resume"]) == 2
-    assert "cannot resume from a corrupt trainer state" in capsys.readouterr().err
+    message = capsys.readouterr().err
+    assert "cannot resume from a corrupt trainer state" in message and "move or delete it" in message
+    assert len(message.strip().splitlines()) == 1 and "weights_only" not in message  # not torch's advice

@@ -338,7 +338,12 @@ def test_shipped_scenarios_load_and_run(path):
     obs = world.reset()
     policy = make_policy("orca", world)
     for _ in range(5):
-        obs, *_ = world.step(policy(obs))
+        obs, reward, *_ = world.step(policy(obs))
+        assert np.all(np.isfinite(reward))
+    assert world.steps.max() >= 1  # the episodes advanced (a reset puts a row back at 0)
+    for key, value in obs.items():
+        assert np.all(np.isfinite(value)), key
+        assert world.single_observation_space[key].contains(value[0].astype(world.single_observation_space[key].dtype)), key
 
 
 def test_social_force_crowd_in_the_world():
