@@ -20,10 +20,13 @@ Over a horizon of N steps (dt 0.25 s, N = 16 by default) it chooses base velocit
 where |x|~ = sqrt(|x|^2 + 0.01) is a smoothed distance (bounded gradient, so a far goal does not
 drown the slack penalties), with one collision and one contact slack per step (shared by the humans and obstacles of that
 step). v_cap follows the same speed table as the safety filter (Joosse et al.), evaluated at the
-current tick. Positions are eliminated (they are linear in u), so the NLP has only the controls
-and slacks as variables. It is built once as an `nlpsol` with IPOPT over SX expressions
-(parameters: the state), and each tick is warm-started from the previous solution shifted by
-one step. IPOPT's console output is off (print_level 0, print_time off, banner suppressed).
+current tick. The robot and patient positions are variables tied to the controls by the model's
+equality rows (multiple shooting), which keeps IPOPT's KKT matrix banded; eliminating them made
+it dense and the solve about 1.7x slower (docs/control.md, session 19). It is built once as an
+`nlpsol` with IPOPT over SX expressions (parameters: the state), and each tick is warm-started
+from the previous solution's controls and slacks shifted by one step, with the positions rolled
+out from the current state under those controls. IPOPT's console output is off (print_level 0,
+print_time off, banner suppressed).
 Success means IPOPT reported Solve_Succeeded or Solved_To_Acceptable_Level; otherwise the
 command falls back to the brake (u = 0) and the result says so.
 """
@@ -137,17 +140,26 @@ class MpcController:
             # slack penalties the way a squared distance (gradient 2|p - goal|) would.
             return ca.sqrt(ca.sumsqr(position - goal) + 0.01)
 
+        def step(p, q, uk, previous_u):
+            """Robot and patient one step on (the model in the module docstring)."""
+            patient_drive = previous_u if c.patient_lag_steps == 1 else uk
+            q_next = q + (patient_drive + c.patient_gain_per_s * (p + handle_offset - q)) * dt
+            return p + uk * dt, q_next
+
+        # The positions are variables tied to the controls by equality rows (multiple shooting):
+        # eliminating them makes every later row depend on every earlier u, and MUMPS then factors
+        # a dense KKT matrix (2 ms per IPOPT iteration at N = 16; banded, it is a fraction of that).
+        positions, patients = ca.SX.sym("positions", 2, n), ca.SX.sym("patients", 2, n)
         cost = 0
-        g_speed, g_collision, g_contact = [], [], []
+        g_dynamics, g_speed, g_collision, g_contact = [], [], [], []
         p, q = p0, q0
         previous_u = u_last
         contact_radius_sq = (c.contact_distance_m - c.contact_margin_m) ** 2
         for k in range(n):
             uk = u[:, k]
-            patient_drive = previous_u if c.patient_lag_steps == 1 else uk
-            handle = p + handle_offset
-            q = q + (patient_drive + c.patient_gain_per_s * (handle - q)) * dt
-            p = p + uk * dt
+            p_next, q_next = step(p, q, uk, previous_u)
+            p, q = positions[:, k], patients[:, k]
+            g_dynamics += [p - p_next, q - q_next]
             handle = p + handle_offset
             cost += c.goal_weight * goal_distance(p) + c.effort_weight * ca.sumsqr(uk)
             cost += c.smoothness_weight * ca.sumsqr(uk - previous_u)
@@ -163,8 +175,16 @@ class MpcController:
             previous_u = uk
         cost += c.terminal_weight * goal_distance(p)
 
-        x = ca.vertcat(ca.vec(u), s_col, s_con)
-        g = ca.vertcat(*g_speed, *g_collision, *g_contact)
+        # The same model rolled out from the state: a dynamically consistent start for the positions.
+        p, q, previous_u, rolled_p, rolled_q = p0, q0, u_last, [], []
+        for k in range(n):
+            p, q = step(p, q, u[:, k], previous_u)
+            rolled_p, rolled_q, previous_u = [*rolled_p, p], [*rolled_q, q], u[:, k]
+        self._rollout = ca.Function("conav_mpc_rollout", [ca.vec(u), ca.vertcat(*params)],
+                                    [ca.vertcat(*rolled_p, *rolled_q)])
+
+        x = ca.vertcat(ca.vec(u), s_col, s_con, ca.vec(positions), ca.vec(patients))
+        g = ca.vertcat(*g_dynamics, *g_speed, *g_collision, *g_contact)
         options = {
             "ipopt.print_level": 0,
             "print_time": False,
@@ -174,14 +194,17 @@ class MpcController:
             "ipopt.acceptable_tol": 10 * c.ipopt_tol,
             "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "adaptive",
+            # Bound multipliers start at mu / slack rather than 1: with this many slack bounds the
+            # constant start cost 1-2 extra iterations and an occasional max_iter failure.
+            "ipopt.bound_mult_init_method": "mu-based",
             "expand": True,
         }
         self._solver = ca.nlpsol("conav_mpc", "ipopt", {"x": x, "p": ca.vertcat(*params), "f": cost, "g": g}, options)
         self._num_x = x.shape[0]
-        self._lbx = np.concatenate([np.full(2 * n, -np.inf), np.zeros(2 * n)])
+        self._lbx = np.concatenate([np.full(2 * n, -np.inf), np.zeros(2 * n), np.full(4 * n, -np.inf)])
         self._ubx = np.full(self._num_x, np.inf)
         self._ubg = np.zeros(g.shape[0])
-        self._lbg = np.full(g.shape[0], -np.inf)
+        self._lbg = np.concatenate([np.zeros(4 * n), np.full(g.shape[0] - 4 * n, -np.inf)])
         # The previous solution one step on: each block (u as [u_0x, u_0y, u_1x, ...], then the two
         # slack rows) drops its first step and repeats its last.
         def shifted(start: int, steps: int, width: int) -> np.ndarray:
@@ -246,6 +269,7 @@ class MpcController:
             x0 = np.concatenate([np.tile(direction, c.horizon), np.zeros(2 * c.horizon)])
         else:
             x0 = self._previous[self._forward]
+        x0 = np.concatenate([x0, np.asarray(self._rollout(x0[: 2 * c.horizon], params)).ravel()])
         start = time.perf_counter()
         solution = self._solver(x0=x0, p=params, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
         elapsed = time.perf_counter() - start

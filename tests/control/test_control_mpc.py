@@ -85,6 +85,11 @@ def test_each_tick_starts_from_the_previous_plan_shifted_by_one_step(controller,
         np.testing.assert_array_equal(x0[block][:-1], first[block][1:])
         assert x0[block][-1] == first[block][-1]
     assert warm.iterations < cold.iterations
+    # The robot positions (the block after the slacks) follow the holonomic model p_k+1 = p_k + u_k dt:
+    # in the solution to IPOPT's tolerance, and exactly in the warm start (rolled out from the state).
+    for solution, robot, tolerance in ((first, state.robot_position, 1e-6), (x0, moved.robot_position, 1e-12)):
+        controls, positions = solution[: 2 * n].reshape(n, 2), solution[4 * n: 6 * n].reshape(n, 2)
+        np.testing.assert_allclose(positions, robot + np.cumsum(controls * 0.25, axis=0), atol=tolerance)
 
 
 def test_bad_inputs_name_the_field(controller):
