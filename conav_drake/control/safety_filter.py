@@ -103,8 +103,9 @@ from conav_drake.platform import CONTACT_DISTANCE_M
 
 # Large finite bound instead of inf: OSQP clips at its OSQP_INFTY (1e30) anyway.
 _INF = 1e30
-# u_policy violating the hard rows by no more than this is passed through without a solve.
-_PASS_TOLERANCE = 1e-9
+# u_policy violating the hard rows by no more than this (rounding at a row's boundary) is passed
+# through without a solve.
+PASS_TOLERANCE = 1e-9
 # OSQP's polish step prints "Polishing not needed ..." with printf even with verbose=False (a known
 # quirk of OSQP 1.x when it finds no active row, which a loose tolerance near the boundary can
 # cause), so the C-level stdout is pointed at the null device while OSQP runs.
@@ -641,7 +642,7 @@ class SafetyFilter:
         ax, ay, b, cap = self._rows(episode, ux, uy)
         # A u_policy faster than the cap misses the speed row next to its own direction by
         # cos(pi/K_s) (|u| - cap): no pass then, and no need to scan the rows.
-        if math.sqrt(ux * ux + uy * uy) <= cap + 1e-8 and _violation(ax, ay, b, ux, uy) <= _PASS_TOLERANCE:
+        if math.sqrt(ux * ux + uy * uy) <= cap + 1e-8 and _violation(ax, ay, b, ux, uy) <= PASS_TOLERANCE:
             return FilterResult(u_policy, u_policy, False, 0.0, "pass", 0.0, cap, "not run", 0, 0.0)
         # Rows that cannot matter are left out of OSQP's problems (exact), and the smallest problem
         # that holds the rest (_TIER_ROWS) needs fewer and cheaper ADMM iterations. The checks use

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from conav_drake.control.exact_qp import solve_2d_qp
-from conav_drake.control.safety_filter import SafetyFilter
+from conav_drake.control.safety_filter import PASS_TOLERANCE, SafetyFilter
 from conav_drake.control.state import CoNavState, check_velocity
 
 # One filter for all examples, so the properties also hold across warm starts from unrelated problems.
@@ -90,11 +90,15 @@ def test_command_is_unchanged_when_no_constraint_is_active(scene):
     state, u_policy = scene
     rows = FILTER.constraints(state, u_policy)
     result = FILTER.filter(state, u_policy)
-    if rows.violation(u_policy) == 0.0:
+    violation = rows.violation(u_policy)
+    if violation == 0.0:
         assert result.outcome == "pass" and not result.intervened
-        np.testing.assert_array_equal(result.u, u_policy)
-    else:
+    elif violation > PASS_TOLERANCE:
         assert result.outcome != "pass"
+    # In between, u_policy is on a row's boundary up to rounding (found by hypothesis: |u| = 1 +
+    # 7e-15 at a 1 m/s cap): either outcome is right, and a pass returns u_policy unchanged.
+    if result.outcome == "pass":
+        np.testing.assert_array_equal(result.u, u_policy)
 
 
 
@@ -122,3 +126,13 @@ def test_non_finite_inputs_are_rejected_naming_the_field(field, bad, index):
     fields[field] = value
     with pytest.raises(ValueError, match=field):
         CoNavState(**fields)
+
+
+def test_a_command_on_the_speed_cap_up_to_rounding_passes_unchanged():
+    # hypothesis's find: |u| = 1 + 7e-15 at the 1 m/s cap, on a speed row's boundary.
+    state = CoNavState(robot_position=[0.0, 0.0], robot_heading=0.0, robot_radius=0.5,
+                       handle_in_base=[-0.64, 0.0], patient_position=None, patient_velocity=[0.0, 0.0])
+    u_policy = np.array([1.0, 1.1920929e-07])
+    result = SafetyFilter().filter(state, u_policy)
+    assert result.outcome == "pass" and not result.intervened
+    np.testing.assert_array_equal(result.u, u_policy)
