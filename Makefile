@@ -3,6 +3,7 @@
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
+TORCH := torch==2.13.0$(if $(filter Linux,$(shell uname -s)),+cpu,)
 
 .PHONY: run test install clean
 
@@ -10,10 +11,11 @@ $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
 	# The CPU torch wheel first, so nothing below can resolve torch to a CUDA build: one that pip
-	# finds already (a local wheel or index), else PyTorch's CPU index. PyPI's Linux torch wheel
-	# pulls the CUDA libraries, so the "+cpu" build is named, never a bare version.
-	$(VENV)/bin/python -m pip install --quiet torch==2.13.0+cpu 2>/dev/null || \
-		$(VENV)/bin/python -m pip install --quiet torch==2.13.0+cpu --index-url https://download.pytorch.org/whl/cpu
+	# finds already (a local wheel or index; its miss is not an error, hence 2>/dev/null), else
+	# PyTorch's CPU index. PyPI's Linux torch wheel pulls the CUDA libraries, so on Linux the
+	# "+cpu" build is named, never a bare version (macOS wheels are CPU builds without the tag).
+	$(VENV)/bin/python -m pip install --quiet $(TORCH) 2>/dev/null || \
+		$(VENV)/bin/python -m pip install --quiet $(TORCH) --index-url https://download.pytorch.org/whl/cpu
 	$(VENV)/bin/python -m pip install --quiet -e ".[test]"
 	$(VENV)/bin/python -m pip install --quiet --no-deps pyrvo==0.4.3
 	touch $(STAMP)

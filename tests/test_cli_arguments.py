@@ -18,6 +18,11 @@ CASES = [
     (["train", "--model", "v1", "--out", "{tmp}/run", "--seed", "x"], "argument --seed: must be an integer >= 0, got 'x'"),
     (["reproduce", "--table", "1", "--seed", "-3"], "argument --seed: must be an integer >= 0, got '-3'"),
     (["simulate", "--seed", "-2"], "argument --seed: must be an integer >= 0, got '-2'"),
+    (["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--humans", "-3"],
+     "argument --humans: must be an integer in [0, 500], got '-3'"),
+    (["simulate", "--humans", "x"], "argument --humans: must be an integer in [0, 500], got 'x'"),
+    (["train", "--model", "v1", "--out", "{tmp}/run", "--humans", "501"],
+     "argument --humans: must be an integer in [0, 500], got '501'"),
     (["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--json", "{tmp}/a_dir.json"],
      "argument --json: {tmp}/a_dir.json is a directory, not a file"),
     (["reproduce", "--table", "2", "--markdown", "{tmp}/a_dir.json"], "argument --markdown: {tmp}/a_dir.json is a directory"),
@@ -60,8 +65,6 @@ def test_every_plot_format_offered_is_one_matplotlib_writes():
 @pytest.mark.parametrize(("flags", "message"), [
     (["--episodes", "0"], "--episodes: must be in [1, 10000000], got 0"),
     (["--batch", "0"], "--batch: must be in [1, 4096], got 0"),
-    (["--humans", "-3"], "humans: must be in [0, 500], got -3"),
-    (["--engine", "drake", "--humans", "-3"], "humans: must be in [0, 500], got -3"),
 ])
 def test_evaluate_names_a_bad_count_in_one_line(capsys, flags, message):
     assert main(["evaluate", "--policy", "straight", "--scenario", "circle_crossing", *flags]) == 2

@@ -28,6 +28,19 @@ def seed(text: str) -> int:
     return value
 
 
+def humans(text: str) -> int:
+    """argparse type of a --humans count: an integer in [0, MAX_HUMANS]."""
+    from conav_drake.world.config import MAX_HUMANS  # only when the option is given: a 0.2 s import
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_HUMANS:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_HUMANS}], got {text!r}")
+    return value
+
+
 def output_file(*suffixes: str):
     """argparse type of an output file: a path that is not a directory, ending in one of
     `suffixes` when given (a plot's format is its suffix), checked before any work is done."""

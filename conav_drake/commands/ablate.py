@@ -40,7 +40,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--episodes", type=int, default=None,
                         help="overrides episodes (every policy; clears the config's episodes_per_policy)")
     parser.add_argument("--episodes-per-policy", nargs="+", default=None, metavar="POLICY=N",
-                        help="overrides episodes_per_policy, e.g. mpc=20 (after --episodes)")
+                        help="sets these policies' episodes, e.g. mpc=20, over the config's "
+                             "episodes_per_policy (after --episodes)")
     parser.add_argument("--workers", type=int, default=None, help="overrides workers (Ray local: CPUs)")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"), default=None,
                         help="overrides crowd_reacts: humans who avoid the robot and patient, or DS-RNN's who do not")
@@ -62,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes is not None:
         overrides.update(episodes=args.episodes, episodes_per_policy={})
     if args.episodes_per_policy is not None:
-        overrides["episodes_per_policy"] = _per_policy(args.episodes_per_policy)
+        kept = overrides.get("episodes_per_policy", config.episodes_per_policy)
+        overrides["episodes_per_policy"] = {**kept, **_per_policy(args.episodes_per_policy)}
     if args.workers is not None:
         overrides["workers"] = args.workers
     if args.crowd_reacts is not None:

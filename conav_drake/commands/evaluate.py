@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from conav_drake.commands import POLICY_HELP, optional_yes, output_file, seed
+from conav_drake.commands import POLICY_HELP, humans, optional_yes, output_file, seed
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
 ENGINES = ("fast", "drake")
@@ -24,7 +24,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--policy", required=True,
                         help=POLICY_HELP)
     parser.add_argument("--scenario", required=True, help=SCENARIO_HELP)
-    parser.add_argument("--humans", type=int, default=None, help="number of moving humans (overrides the scenario)")
+    parser.add_argument("--humans", type=humans, default=None, help="number of moving humans (overrides the scenario)")
     parser.add_argument("--patient", choices=("paper", "coupled"), default=None, help="patient model (overrides the scenario)")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"), default=None,
                         help="whether humans avoid the robot and patient (overrides crowd.react_to_robot)")
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--batch: the fast engine's batch; --engine drake and --starts drake run one episode at a time")
     batch = 64 if args.batch is None else args.batch
     check_range("--batch", batch, 1, 4096)
-    check_range("--workers", args.workers, 1, 256)  # --humans: scenario_config checks it
+    check_range("--workers", args.workers, 1, 256)
     crowd_reacts = optional_yes(args.crowd_reacts)
     if args.engine == "drake":
         from conav_drake.diagram import episode_world, load_diagram_config

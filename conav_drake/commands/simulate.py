@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from conav_drake.commands import PLOT_SUFFIXES, POLICY_HELP, output_file, seed
+from conav_drake.commands import PLOT_SUFFIXES, POLICY_HELP, humans, output_file, seed
 from conav_drake.world.config import SCENARIO_HELP
 
 
@@ -24,7 +24,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--config", type=Path, help="CoNavDiagramConfig YAML (built-in defaults otherwise)")
     parser.add_argument("--policy", help=POLICY_HELP)
     parser.add_argument("--scenario", help=SCENARIO_HELP)
-    parser.add_argument("--humans", type=int)
+    parser.add_argument("--humans", type=humans)
     parser.add_argument("--seed", type=seed, help="first episode's seed")
     parser.add_argument("--episodes", type=int, default=1)
     # Each on/off pair excludes itself, so a command line cannot say both (argparse names the clash).

@@ -7,7 +7,7 @@ import dataclasses
 import platform as host
 from pathlib import Path
 
-from conav_drake.commands import SHIPPED_HELP, optional_yes, output_dir, seed
+from conav_drake.commands import SHIPPED_HELP, humans, optional_yes, output_dir, seed
 from conav_drake.config import ConfigError
 from conav_drake.world.config import BASE_HELP, BASE_MODELS, SCENARIO_HELP
 
@@ -39,7 +39,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--model", choices=("v1", "v2", "dsrnn"), required=True)
     parser.add_argument("--scenario", default="circle_crossing", help=SCENARIO_HELP)
-    parser.add_argument("--humans", type=int, help="humans per episode (the most, with --humans-min)")
+    parser.add_argument("--humans", type=humans, help="humans per episode (the most, with --humans-min)")
     parser.add_argument("--humans-min", type=int, help="draw the count per episode from U{min..humans}")
     parser.add_argument("--patient-model", choices=("coupled", "paper"), help="override the scenario's patient model")
     parser.add_argument("--crowd-reacts", choices=("yes", "no"),

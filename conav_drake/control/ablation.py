@@ -111,6 +111,8 @@ class AblationConfig:
         for name, count in self.episodes_per_policy.items():
             if name not in POLICIES:
                 raise ConfigError(f"episodes_per_policy: {name!r} is not one of {list(POLICIES)}")
+            if name not in self.policies:  # a count for an arm that does not run is a slip
+                raise ConfigError(f"episodes_per_policy: {name!r} is not in policies {list(self.policies)}")
             check_range(f"episodes_per_policy.{name}", count, 1, 10**7)
         check_seed("seed", self.seed)
         check_range("batch", self.batch, 1, 4096)

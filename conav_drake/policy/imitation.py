@@ -71,6 +71,8 @@ class ImitationConfig:
 class ImitationTrainer(PPOTrainer):
     """DAgger on PPOTrainer's machinery; `imitation` picks the teacher and the mixing schedule."""
 
+    SETTINGS_CONFIGS = {**PPOTrainer.SETTINGS_CONFIGS, "imitation": ImitationConfig}
+
     def __init__(self, env, network, config, total_steps, out_dir, imitation: ImitationConfig | None = None, meta=None):
         from conav_drake.world.policies import make_policy
 

@@ -32,6 +32,8 @@ from conav_drake.policy.ppo_math import compute_gae, gaussian_entropy, gaussian_
 from conav_drake.policy.state import restore_object_state, snapshot_object_state
 
 OUTCOMES = ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
+# PPOConfig fields a resume may change: the checkpoint cadence and whether checkpoints are kept.
+_UNCOMPARED_PPO_SETTINGS = ("checkpoint_every_s", "keep_checkpoints")
 
 
 @dataclasses.dataclass
@@ -231,10 +233,35 @@ class PPOTrainer:
         """What a resumed run must share with the saved one to continue it: the model and its
         network settings, the scenario, the teacher and the PPO settings (not the step budget, the checkpoint cadence or
         whether checkpoints are kept)."""
-        ppo = {key: value for key, value in to_dict(self.config).items()
-               if key not in ("checkpoint_every_s", "keep_checkpoints")}
+        ppo = {key: value for key, value in to_dict(self.config).items() if key not in _UNCOMPARED_PPO_SETTINGS}
         return {"ppo": ppo, "network": to_dict(self.network.config),
                 **{key: self.meta.get(key) for key in ("model", "scenario", "safety_layer", "imitation")}}
+
+    # The run settings that are configs: an older state's record lacks the fields added since.
+    SETTINGS_CONFIGS = {"ppo": PPOConfig, "network": NetworkConfig}
+
+    def completed_settings(self, saved: dict) -> dict:
+        """`saved` (an older state's run_settings) as that run ran: config fields added since it was
+        saved at their defaults, and a safety layer in front of every environment (`--layer-share`
+        came in session 18). A resume with other values then differs instead of passing unseen."""
+        from conav_drake.config import from_dict
+        from conav_drake.world.config import ScenarioConfig
+
+        completed = dict(saved)
+        for key, cls in {**self.SETTINGS_CONFIGS, "scenario": ScenarioConfig}.items():
+            if isinstance(saved.get(key), dict):
+                try:
+                    full = to_dict(from_dict(cls, saved[key]))
+                except (ConfigError, TypeError, ValueError) as error:
+                    raise ConfigError(f"--resume: the run in {self.out_dir} recorded {key} settings that no "
+                                      f"longer load ({error_summary(error)}); start the run afresh") from None
+                if key == "ppo":
+                    full = {name: value for name, value in full.items() if name not in _UNCOMPARED_PPO_SETTINGS}
+                completed[key] = full
+        layer = saved.get("safety_layer")
+        if isinstance(layer, dict) and (layer.get("filter") or layer.get("stop")):
+            completed["safety_layer"] = {"layered_share": 1.0, **layer}
+        return completed
 
     def state_dict(self) -> dict:
         return {
@@ -305,7 +332,7 @@ class PPOTrainer:
             raise ConfigError(f"{self.resume_path}: cannot resume from a corrupt trainer state ({error_summary(error)}); "
                               "move or delete it to start the run afresh") from None
         if "settings" in state:  # trainer states before session 10 did not record them
-            difference = first_difference(state["settings"], self.run_settings())
+            difference = first_difference(self.completed_settings(state["settings"]), self.run_settings())
             if difference:
                 path, saved, given = difference
                 raise ConfigError(f"--resume: the run in {self.out_dir} was started with {path} = {saved!r}, "

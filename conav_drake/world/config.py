@@ -266,6 +266,7 @@ class FreeFormConfig:
 
 
 LIDAR_FORMATS = ("ranges", "points")
+MAX_HUMANS = 500  # a scenario's moving humans, at most
 GOAL_INPUTS = ("goal", "waypoint")
 
 
@@ -391,7 +392,7 @@ class ScenarioConfig:
     passage_margin_m: float | None = 0.05
 
     def __post_init__(self) -> None:
-        check_range("humans", self.humans, 0, 500)
+        check_range("humans", self.humans, 0, MAX_HUMANS)
         if self.passage_margin_m is not None:
             check_range("passage_margin_m", self.passage_margin_m, 0.0, 5.0)
         if self.humans_min is not None:
@@ -437,7 +438,7 @@ def scenario_config(
         raise ConfigError(f"scenario: must be one of {list(SCENARIO_NAMES)} or a .yaml file, got {name_or_path!r}")
     if humans is not None:
         # An explicit count is exact (Table 2's "10 humans"), replacing any per-episode range.
-        check_range("humans", humans, 0, 500)
+        check_range("humans", humans, 0, MAX_HUMANS)
         config = dataclasses.replace(config, humans=humans, humans_min=None)
     if patient_model is not None:
         config = dataclasses.replace(config, patient=dataclasses.replace(config.patient, model=patient_model))

@@ -247,8 +247,16 @@ def test_conav_ablate_overrides_the_episodes_per_policy_and_the_crowd(tmp_path, 
     assert sorted((c["cell"]["policy"], c["episodes"]) for c in report["cells"]) == [("orca", 1), ("straight", 2)]
     assert report["config"]["crowd_reacts"] is True
     capsys.readouterr()
+    # Without --episodes the config's counts stay, and the option's are set over them.
+    path.write_text(json.dumps({**TINY, "policies": ["straight", "orca"], "filters": ["off"], "humans": [2],
+                                "episodes": 2, "episodes_per_policy": {"orca": 3}}))
+    assert cli.main([*argv[:-2], "--episodes-per-policy", "straight=1"]) == 0
+    report = json.loads((out / "ablation.json").read_text())
+    assert sorted((c["cell"]["policy"], c["episodes"]) for c in report["cells"]) == [("orca", 3), ("straight", 1)]
+    capsys.readouterr()
     for items, message in ((["orca"], "each item must be POLICY=N"), (["orca=x"], "each item must be POLICY=N"),
                            (["teleport=3"], "episodes_per_policy: 'teleport' is not one of"),
+                           (["mpc=3"], "episodes_per_policy: 'mpc' is not in policies ['straight', 'orca']"),
                            (["orca=1", "orca=2"], "'orca' is given twice")):
         assert cli.main([*argv, "--episodes-per-policy", *items]) == 2
         assert message in capsys.readouterr().err

@@ -225,3 +225,31 @@ def test_the_train_and_evaluate_commands_report_bad_checkpoints_and_changed_resu
     message = capsys.readouterr().err
     assert "cannot resume from a corrupt trainer state" in message and "move or delete it" in message
     assert len(message.strip().splitlines()) == 1 and "weights_only" not in message  # not torch's advice
+
+
+def test_a_resume_compares_what_an_older_state_did_not_record_with_the_default_it_ran(tmp_path, capsys):
+    from conav_drake.cli import main
+
+    run = ["train", "--model", "v1", "--humans", "2", "--num-envs", "2", "--steps", "64", "--no-progress"]
+
+    def forget(out, *path):  # the state as saved before the setting at `path` existed
+        state_path = out / "trainer_state.pt"
+        state = torch.load(state_path, weights_only=True)
+        node = state["settings"]
+        for key in path[:-1]:
+            node = node[key]
+        del node[path[-1]]
+        torch.save(state, state_path)
+
+    timed = [*run, "--scenario", "configs/scenarios/circle_crossing_time_cost.yaml", "--out", str(tmp_path / "timed")]
+    assert main(timed) == 0
+    forget(tmp_path / "timed", "scenario", "reward", "time_cost_per_step")
+    assert main([*timed, "--resume"]) == 2  # that run had no time cost (0, the default)
+    assert "started with scenario.reward.time_cost_per_step = 0.0, not 0.05" in capsys.readouterr().err
+
+    layered = [*run, "--scenario", "circle_crossing", "--filter", "--stop", "--out", str(tmp_path / "layered")]
+    assert main([*layered, "--layer-share", "0.5"]) == 0
+    forget(tmp_path / "layered", "safety_layer", "layered_share")
+    assert main([*layered, "--layer-share", "0.5", "--resume"]) == 2  # that run layered every env
+    assert "started with safety_layer.layered_share = 1.0, not 0.5" in capsys.readouterr().err
+    assert main([*layered, "--resume"]) == 0

@@ -56,14 +56,16 @@ def test_time_cost_charges_every_running_step_and_no_terminal_one():
     timed = RewardConfig(time_cost_per_step=0.05)
 
     def reward(config, **kwargs):
-        d = dict(d_min=1.0, d_pr=0.1, d_goal=3.0, previous=3.5) | kwargs
-        return float(paper_reward(config, np.array([d["d_min"]]), np.array([d["d_pr"]]), np.array([INF]),
+        d = dict(d_min=1.0, d_pr=0.1, d_o=INF, d_goal=3.0, previous=3.5) | kwargs
+        return float(paper_reward(config, np.array([d["d_min"]]), np.array([d["d_pr"]]), np.array([d["d_o"]]),
                                   np.array([d["d_goal"]]), np.array([d["previous"]]), 0.25)[0])
 
     assert reward(timed) == pytest.approx(2 * 0.5 - 0.05)  # progress less the cost
     assert reward(timed, d_goal=3.5) == pytest.approx(-0.05)  # standing still pays it too
     assert reward(timed, d_min=0.1) == pytest.approx(2.5 * (0.1 - 0.25) - 0.05)
-    for terminal in (dict(d_pr=0.26), dict(d_min=-0.1), dict(d_goal=0.1)):
+    # Terminal: contact loss, collision, static collision, the goal, and the goal reached inside
+    # the discomfort zone (whose reward is the discomfort term, still without the cost).
+    for terminal in (dict(d_pr=0.26), dict(d_min=-0.1), dict(d_o=0.2), dict(d_goal=0.1), dict(d_min=0.1, d_goal=0.1)):
         assert reward(timed, **terminal) == reward(R, **terminal)
     with pytest.raises(ConfigError, match="time_cost_per_step"):
         RewardConfig(time_cost_per_step=-0.1)
