@@ -373,12 +373,13 @@ class _Episode(NamedTuple):
         )
 
     @staticmethod
-    def of_batch(batch: CoNavBatch):
-        """The batch's episodes in order, each converted when its turn comes: converting the whole
-        batch at once kept thousands of lists alive through the call, and the garbage collector,
-        promoting them, ran a full collection (~20 ms here) every ~50 batches."""
+    def of_batch(batch: CoNavBatch, ticks=None):
+        """The batch's episodes in order (those of `ticks` only, when given), each converted when
+        its turn comes: converting the whole batch at once kept thousands of lists alive through
+        the call, and the garbage collector, promoting them, ran a full collection (~20 ms here)
+        every ~50 batches."""
         fields = [(getattr(batch, name), name in _POINT_FIELDS) for name in _Episode._fields]
-        for i in range(batch.size):
+        for i in range(batch.size) if ticks is None else ticks:
             yield _Episode._make([(value[i].T if points else value[i]).tolist() for value, points in fields])
 
 
@@ -625,15 +626,17 @@ class SafetyFilter:
         u_policy = check_velocity("u_policy", u_policy)
         return self._filter_slot(self._slots[0], _Episode.of_state(state), u_policy)
 
-    def filter_batch(self, batch: CoNavBatch, u_policies) -> list[FilterResult]:
-        """The safe velocities of B ticks, one per episode slot (B <= batch_size)."""
+    def filter_batch(self, batch: CoNavBatch, u_policies, only=None) -> list[FilterResult]:
+        """The safe velocities of B ticks, one per episode slot (B <= batch_size); with `only`
+        (increasing tick indices), of those ticks alone, in that order, each on its own slot."""
         u_policies = np.asarray(u_policies, dtype=np.float64)
         if u_policies.shape != (batch.size, 2) or not np.all(np.isfinite(u_policies)):
             raise ValueError(f"u_policy: must be finite with shape ({batch.size}, 2), got {u_policies!r}")
         if batch.size > self.batch_size:
             raise ValueError(f"batch: {batch.size} ticks for a filter of batch_size {self.batch_size}")
-        return [self._filter_slot(slot, episode, u_policy)
-                for slot, episode, u_policy in zip(self._slots, _Episode.of_batch(batch), u_policies)]
+        ticks = range(batch.size) if only is None else [int(i) for i in only]
+        return [self._filter_slot(self._slots[i], episode, u_policies[i])
+                for i, episode in zip(ticks, _Episode.of_batch(batch, ticks))]
 
     def _filter_slot(self, tiers: list[_Tier], episode: _Episode, u_policy: np.ndarray) -> FilterResult:
         """One tick on one episode slot's OSQP pairs: pass, hard stage, soft stage (module docstring)."""

@@ -179,19 +179,23 @@ class FilterLayer:
         self.outcomes: collections.Counter = collections.Counter()
         self.solve_times_s: list[float] = []
 
-    def __call__(self, observation, actions: np.ndarray) -> np.ndarray:
+    def __call__(self, observation, actions: np.ndarray, only=None) -> np.ndarray:
+        """The filtered commands; with `only` (increasing episode indices), of those episodes alone,
+        the others' actions returned as they are (and left out of the statistics)."""
         gait = self.gait_velocity(observation["patient_velocity"], self.world.episode_id)
         # The hands moved at the world's last-step velocity since then (the age is under a step).
         hands = self.world.patient_position - self.patient_position_age_s * self.world.patient_velocity
         batch = episode_batch(self.world, observation, self.human_source, patient_velocity=gait, patient_position=hands)
-        results = self.safety_filter.filter_batch(batch, actions)
+        results = self.safety_filter.filter_batch(batch, actions, only)
         for result in results:
             self.calls += 1
             self.interventions += result.intervened
             self.outcomes[result.outcome] += 1
             if result.outcome != "pass":
                 self.solve_times_s.append(result.solve_time_s)
-        return np.stack([result.u for result in results])
+        commands = np.array(actions, dtype=float)
+        commands[slice(None) if only is None else only] = [result.u for result in results]
+        return commands
 
     def memory_tensors(self) -> dict:
         """The gait-velocity estimate as tensors, for a trainer checkpoint (loaded with weights_only)."""
@@ -336,8 +340,9 @@ class SafetyLayerEnv:
 
     `layered_share` < 1 puts the layer in front of the first round(share * num_envs) rows only
     (at least one); the others execute the policy's actions, so one run learns to move both with
-    the layer and without it. The layer still computes every row, so its memory and stats cover
-    rows whose commands it does not apply; only the layered rows' commands reach the world.
+    the layer and without it. The filter solves the layered rows only (its statistics count
+    those); the stop, a few array operations, steps every row and only the layered rows'
+    commands reach the world.
     """
 
     def __init__(self, env, filter_config: SafetyFilterConfig | None = None,
@@ -348,6 +353,7 @@ class SafetyLayerEnv:
         self.env, self.world, self.num_envs = env, env.world, env.num_envs
         self.layered_rows = self.layered_rows_of(layered_share, self.num_envs)
         self.layered_share = float(layered_share)
+        self._filtered_rows = None if self.layered_rows.all() else np.flatnonzero(self.layered_rows)
         for name in ("single_observation_space", "single_action_space", "observation_space", "action_space", "metadata"):
             setattr(self, name, getattr(env, name))
         self.filter_layer = None
@@ -382,8 +388,8 @@ class SafetyLayerEnv:
             raise RuntimeError("SafetyLayerEnv: call reset() before step()")
         actions = np.asarray(actions, dtype=float)
         commands = actions
-        if self.filter_layer is not None:
-            commands = self.filter_layer(self._observation, commands)
+        if self.filter_layer is not None:  # the unlayered rows' actions go to the world as they are
+            commands = self.filter_layer(self._observation, commands, self._filtered_rows)
         if self.stop_layer is not None:
             commands = self.stop_layer(commands)
         commands = np.where(self.layered_rows[:, None], commands, actions)

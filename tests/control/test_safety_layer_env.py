@@ -72,6 +72,15 @@ def test_a_layered_share_filters_its_rows_only():
     safe = env.step(raw)[4]["safe_action"]
     assert np.all(np.linalg.norm(safe[:2], axis=-1) <= 1.0 + 1e-4)
     np.testing.assert_array_equal(safe[2:], raw[2:])  # the world caps these itself
+    assert env.filter_layer.calls == 2  # the filter solved the layered rows alone
+    everywhere = make_env(filter_config=SafetyFilterConfig())  # the same rows, layered with all
+    everywhere.reset(seed=3)
+    np.testing.assert_array_equal(everywhere.step(raw)[4]["safe_action"][:2], safe[:2])
+    stop_only = make_env(stop_config=stop_before_contact_loss(), layered_share=0.5)
+    stop_only.reset(seed=3)
+    stop_only.world.patient_position[:] = stop_only.world.handle_position() + [0.0, 0.22]  # past the stop
+    held = stop_only.step(np.tile([0.5, 0.0], (8, 1)))[4]["safe_action"]
+    assert np.all(held[:4] == 0.0) and np.all(held[4:] == [0.5, 0.0])
     with pytest.raises(ConfigError, match="layered_share"):
         make_env(filter_config=SafetyFilterConfig(), layered_share=1.5)
     with pytest.raises(ConfigError, match=r"layered_share: 0.05 of 8 environments puts the layer in front of none"):
