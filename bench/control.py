@@ -18,7 +18,7 @@ episode slot, each warm-starting its own OSQP pair) replayed 64 ticks at a time 
 SafetyFilter.filter_batch; per_tick_us is the call's wall time / 64 (median, p99 over calls),
 with the same exact-reference checks.
 
-mpc: wall-clock time of the nlpsol call per tick (median_ms, p95_ms) and the success rate.
+mpc: wall-clock time of the nlpsol call per tick (median_ms, p95_ms), the success rate and IPOPT's iterations.
 """
 
 from __future__ import annotations
@@ -126,12 +126,13 @@ def bench_filter_batch(solves: int, seed: int, size: int = 64) -> dict:
 
 def bench_mpc(solves: int, seed: int) -> dict:
     mpc = MpcController()
-    times, statuses = [], collections.Counter()
+    times, iterations, statuses = [], [], collections.Counter()
     progress = tqdm(total=solves, desc="mpc", file=sys.stderr)
 
     def controller(state, u_policy, goal):
         result = mpc.solve(state, goal)
         times.append(result.solve_time_s)
+        iterations.append(result.iterations)
         statuses[result.status] += 1
         progress.update()
         return result.u
@@ -145,6 +146,7 @@ def bench_mpc(solves: int, seed: int) -> dict:
         "solves": len(times),
         "success_rate": ok / len(times),
         "statuses": dict(statuses),
+        "ipopt_iterations": {"median": float(np.median(iterations)), "p95": float(np.percentile(iterations, 95))},
         "horizon": mpc.config.horizon,
         "dt_s": mpc.config.dt_s,
     }

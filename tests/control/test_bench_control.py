@@ -19,3 +19,4 @@ def test_the_control_bench_prints_the_issues_json():
     assert report["filter"]["max_violation"] <= 1e-4 and report["filter"]["max_error_vs_exact"] <= 1e-4
     assert 0 < report["filter"]["median_us"] <= report["filter"]["p99_us"]
     assert 0 < report["mpc"]["median_ms"] <= report["mpc"]["p95_ms"]
+    assert 1 <= report["mpc"]["ipopt_iterations"]["median"] <= report["mpc"]["ipopt_iterations"]["p95"]
