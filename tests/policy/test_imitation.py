@@ -176,5 +176,10 @@ def test_a_filtered_teacher_needs_the_gait_velocity_and_a_resume_keeps_the_choic
     del state["settings"]["imitation"]["teacher_filter"]
     torch.save(state, plain.resume_path)
     filtered = make_imitation(tmp_path / "run", total_steps=2 * 32, teacher="straight", teacher_filter=True)
+    with pytest.raises(ConfigError, match="started with imitation.teacher_filter = False, not True"):
+        filtered.resume()
+    # A state from before the settings were recorded at all (session 10) lacks the filter's memory.
+    del state["settings"]
+    torch.save(state, plain.resume_path)
     with pytest.raises(ConfigError, match="was started without --teacher-filter"):
         filtered.resume()
