@@ -635,6 +635,9 @@ class SafetyFilter:
         if batch.size > self.batch_size:
             raise ValueError(f"batch: {batch.size} ticks for a filter of batch_size {self.batch_size}")
         ticks = range(batch.size) if only is None else [int(i) for i in only]
+        if only is not None and not (all(0 <= i < batch.size for i in ticks)
+                                     and all(a < b for a, b in itertools.pairwise(ticks))):
+            raise ValueError(f"only: must be increasing tick indices in [0, {batch.size}), got {list(ticks)}")
         return [self._filter_slot(self._slots[i], episode, u_policies[i])
                 for i, episode in zip(ticks, _Episode.of_batch(batch, ticks))]
 

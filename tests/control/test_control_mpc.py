@@ -87,9 +87,18 @@ def test_each_tick_starts_from_the_previous_plan_shifted_by_one_step(controller,
     assert warm.iterations < cold.iterations
     # The robot positions (the block after the slacks) follow the holonomic model p_k+1 = p_k + u_k dt:
     # in the solution to IPOPT's tolerance, and exactly in the warm start (rolled out from the state).
-    for solution, robot, tolerance in ((first, state.robot_position, 1e-6), (x0, moved.robot_position, 1e-12)):
+    # The patient block after it follows q_k+1 = q_k + (u_k-1 + g (p_k + handle offset - q_k)) dt.
+    gain = controller.config.patient_gain_per_s
+    for solution, start, last_u, tolerance in ((first, state, np.zeros(2), 1e-6), (x0, moved, cold.u, 1e-12)):
         controls, positions = solution[: 2 * n].reshape(n, 2), solution[4 * n: 6 * n].reshape(n, 2)
-        np.testing.assert_allclose(positions, robot + np.cumsum(controls * 0.25, axis=0), atol=tolerance)
+        np.testing.assert_allclose(positions, start.robot_position + np.cumsum(controls * 0.25, axis=0), atol=tolerance)
+        offset = start.handle_position() - start.robot_position
+        p, q, previous, patients = start.robot_position, start.patient_position, last_u, []
+        for u in controls:
+            q = q + (previous + gain * (p + offset - q)) * 0.25
+            p, previous = p + u * 0.25, u
+            patients.append(q)
+        np.testing.assert_allclose(solution[6 * n: 8 * n].reshape(n, 2), patients, atol=tolerance)
 
 
 def test_bad_inputs_name_the_field(controller):

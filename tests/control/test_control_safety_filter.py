@@ -326,6 +326,17 @@ def test_a_batch_gives_the_same_commands_as_one_tick_at_a_time():
     one_by_one = [SafetyFilter().filter(*tick) for tick in ticks]
     assert [r.outcome for r in batched] == [r.outcome for r in one_by_one]
     np.testing.assert_allclose([r.u for r in batched], [r.u for r in one_by_one], atol=1e-9)
+    # `only`: those ticks alone, in order, each on its own slot (fresh slots, as above).
+    chosen = [3, 17, 39]
+    some = SafetyFilter(batch_size=len(ticks)).filter_batch(
+        CoNavBatch.stack([t[0] for t in ticks]), np.array([t[1] for t in ticks]), only=chosen
+    )
+    np.testing.assert_array_equal([r.u for r in some], [batched[i].u for i in chosen])
+    for bad in ([40], [-1], [3, 3], [17, 3]):
+        with pytest.raises(ValueError, match=r"only: must be increasing tick indices in \[0, 40\)"):
+            SafetyFilter(batch_size=len(ticks)).filter_batch(
+                CoNavBatch.stack([t[0] for t in ticks]), np.array([t[1] for t in ticks]), only=bad
+            )
 
 
 def test_batch_arrays_are_validated_naming_the_field():
