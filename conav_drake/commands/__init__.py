@@ -17,28 +17,28 @@ def optional_yes(value: str | None) -> bool | None:
     return None if value is None else value == "yes"
 
 
-def seed(text: str) -> int:
-    """argparse type of a --seed: numpy seeds are integers >= 0."""
+def _whole_number(text: str, high: int | None = None) -> int:
+    """An integer in [0, high] (>= 0 without high), else argparse's error naming the range."""
     try:
         value = int(text)
     except ValueError:
         value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    if value < 0 or (high is not None and value > high):
+        allowed = ">= 0" if high is None else f"in [0, {high}]"
+        raise argparse.ArgumentTypeError(f"must be an integer {allowed}, got {text!r}")
     return value
+
+
+def seed(text: str) -> int:
+    """argparse type of a --seed: numpy seeds are integers >= 0."""
+    return _whole_number(text)
 
 
 def humans(text: str) -> int:
     """argparse type of a --humans count: an integer in [0, MAX_HUMANS]."""
     from conav_drake.world.config import MAX_HUMANS  # only when the option is given: a 0.2 s import
 
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 0 <= value <= MAX_HUMANS:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_HUMANS}], got {text!r}")
-    return value
+    return _whole_number(text, MAX_HUMANS)
 
 
 def output_file(*suffixes: str):

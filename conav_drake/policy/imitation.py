@@ -34,6 +34,7 @@ PPOTrainer's. The checkpoint it writes is an ordinary policy checkpoint: `conav 
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -71,7 +72,7 @@ class ImitationConfig:
 class ImitationTrainer(PPOTrainer):
     """DAgger on PPOTrainer's machinery; `imitation` picks the teacher and the mixing schedule."""
 
-    SETTINGS_CONFIGS = {**PPOTrainer.SETTINGS_CONFIGS, "imitation": ImitationConfig}
+    SETTINGS_CONFIGS: ClassVar[dict[str, type]] = {**PPOTrainer.SETTINGS_CONFIGS, "imitation": ImitationConfig}
 
     def __init__(self, env, network, config, total_steps, out_dir, imitation: ImitationConfig | None = None, meta=None):
         from conav_drake.world.policies import make_policy

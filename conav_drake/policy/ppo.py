@@ -20,16 +20,26 @@ import csv
 import dataclasses
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from conav_drake.config import ConfigError, check_positive, check_range, error_summary, first_difference, to_dict
+from conav_drake.config import (
+    ConfigError,
+    check_positive,
+    check_range,
+    error_summary,
+    first_difference,
+    from_dict,
+    to_dict,
+)
 from conav_drake.policy.checkpoint import save_policy
 from conav_drake.policy.network import CoNavNetwork, NetworkConfig, reset_hidden
 from conav_drake.policy.ppo_math import compute_gae, gaussian_entropy, gaussian_log_prob, ppo_loss
 from conav_drake.policy.state import restore_object_state, snapshot_object_state
+from conav_drake.world.config import ScenarioConfig
 
 OUTCOMES = ("success", "collision_dynamic", "collision_static", "contact_loss", "timeout")
 # PPOConfig fields a resume may change: the checkpoint cadence and whether checkpoints are kept.
@@ -238,17 +248,16 @@ class PPOTrainer:
                 **{key: self.meta.get(key) for key in ("model", "scenario", "safety_layer", "imitation")}}
 
     # The run settings that are configs: an older state's record lacks the fields added since.
-    SETTINGS_CONFIGS = {"ppo": PPOConfig, "network": NetworkConfig}
+    SETTINGS_CONFIGS: ClassVar[dict[str, type]] = {
+        "ppo": PPOConfig, "network": NetworkConfig, "scenario": ScenarioConfig,
+    }
 
     def completed_settings(self, saved: dict) -> dict:
         """`saved` (an older state's run_settings) as that run ran: config fields added since it was
         saved at their defaults, and a safety layer in front of every environment (`--layer-share`
         came in session 18). A resume with other values then differs instead of passing unseen."""
-        from conav_drake.config import from_dict
-        from conav_drake.world.config import ScenarioConfig
-
         completed = dict(saved)
-        for key, cls in {**self.SETTINGS_CONFIGS, "scenario": ScenarioConfig}.items():
+        for key, cls in self.SETTINGS_CONFIGS.items():
             if isinstance(saved.get(key), dict):
                 try:
                     full = to_dict(from_dict(cls, saved[key]))
