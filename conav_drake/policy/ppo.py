@@ -30,6 +30,7 @@ from conav_drake.config import (
     ConfigError,
     check_positive,
     check_range,
+    check_seed,
     error_summary,
     first_difference,
     from_dict,
@@ -81,6 +82,11 @@ class PPOConfig:
         check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)
         check_positive("clip_coef", self.clip_coef)
         check_range("entropy_coef", self.entropy_coef, 0.0, 1.0)
+        if self.value_clip_coef is not None:
+            check_positive("value_clip_coef", self.value_clip_coef)
+        check_range("value_coef", self.value_coef, 0.0, 100.0)
+        check_positive("max_grad_norm", self.max_grad_norm)
+        check_seed("seed", self.seed)
         check_positive("checkpoint_every_s", self.checkpoint_every_s)
 
 

@@ -313,6 +313,10 @@ class ObservationConfig:
 
     def __post_init__(self) -> None:
         check_range("fov_deg", self.fov_deg, 1.0, 360.0)
+        if len(self.unseen_position_m) != 2:
+            raise ConfigError(f"unseen_position_m: must be two numbers (x, y), got {list(self.unseen_position_m)}")
+        for axis, value in zip("xy", self.unseen_position_m):
+            check_range(f"unseen_position_m {axis}", value, -1000.0, 1000.0)
         check_range("patient_velocity_noise_mps", self.patient_velocity_noise_mps, 0.0, 5.0)
         check_range("patient_velocity_lag_gain", self.patient_velocity_lag_gain, 0.01, 1.0)
         check_range("patient_offset_noise_m", self.patient_offset_noise_m, 0.0, 1.0)
@@ -357,6 +361,11 @@ class RewardConfig:
     contact_loss_ends_episode: bool = True
 
     def __post_init__(self) -> None:
+        # The penalties are <= 0 and the gains >= 0: a flipped sign would train for collisions.
+        for name in ("collision_reward", "contact_loss_reward", "static_collision_reward"):
+            check_range(name, getattr(self, name), -1000.0, 0.0)
+        for name in ("success_reward", "progress_factor", "discomfort_factor"):
+            check_range(name, getattr(self, name), 0.0, 1000.0)
         check_positive("contact_distance_m", self.contact_distance_m)
         check_range("contact_strain_factor", self.contact_strain_factor, 0.0, 100.0)
         check_range("time_cost_per_step", self.time_cost_per_step, 0.0, 10.0)

@@ -40,8 +40,11 @@ class CoNavEnv(gymnasium.Env):
         self.world = CoNavWorld(config, 1, seed)
         self.observation_space = self.world.single_observation_space
         self.action_space = self.world.single_action_space
+        self._initial_seed = seed  # seeds the first reset() that names no seed, and np_random with it
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = self._initial_seed if seed is None else seed
+        self._initial_seed = None
         super().reset(seed=seed)
         if seed is None and self.world._needs_reset:
             seed = int(self.np_random.integers(2**31))

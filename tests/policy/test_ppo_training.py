@@ -85,6 +85,10 @@ def test_corrupt_trainer_state_is_a_clear_error(tmp_path):
 def test_bad_ppo_config():
     with pytest.raises(ValueError, match="num_minibatches"):
         PPOConfig(num_envs=5, num_minibatches=2)
+    for field, value in (("value_clip_coef", -0.2), ("max_grad_norm", 0.0), ("value_coef", -1.0), ("seed", -1)):
+        with pytest.raises(ValueError, match=f"{field}: must be"):
+            PPOConfig(**{field: value})
+    assert PPOConfig(value_clip_coef=None).value_clip_coef is None
     with pytest.raises(ValueError, match="num_envs: env has"):
         env = CoNavVectorEnv(scenario_config("circle_crossing", humans=2), 3, seed=0)
         PPOTrainer(env, make_network_for(env, "v1", TINY), PPOConfig(num_envs=4), 100, "/tmp/unused")

@@ -52,6 +52,22 @@ def test_contact_strain_costs_running_steps_beyond_its_distance_only():
         RewardConfig(contact_strain_factor=-1.0)
 
 
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("collision_reward", 5.0, r"collision_reward: must be in \[-1000.0, 0.0\]"),
+    ("contact_loss_reward", float("nan"), "contact_loss_reward: must be finite"),
+    ("static_collision_reward", float("-inf"), "static_collision_reward: must be finite"),
+    ("success_reward", -1.0, r"success_reward: must be in \[0.0, 1000.0\]"),
+    ("progress_factor", float("inf"), "progress_factor: must be finite"),
+    ("discomfort_factor", -2.5, "discomfort_factor: must be in"),
+])
+def test_reward_values_are_checked(field, value, message):
+    from conav_drake.config import from_dict
+    from conav_drake.world.config import ScenarioConfig
+
+    with pytest.raises(ConfigError, match=message):
+        from_dict(ScenarioConfig, {"reward": {field: value}})
+
+
 def test_time_cost_charges_every_running_step_and_no_terminal_one():
     timed = RewardConfig(time_cost_per_step=0.05)
 

@@ -14,7 +14,7 @@ from conav_drake.platform import (
     FRONT_LIDAR_XY_YAW,
     HANDLE_IN_BASE,
 )
-from conav_drake.world.config import SCENARIO_DIR, RewardConfig, RobotConfig, ScenarioConfig, scenario_config
+from conav_drake.world.config import SCENARIO_DIR, ObservationConfig, RewardConfig, RobotConfig, ScenarioConfig, scenario_config
 from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
 from conav_drake.world.policies import make_policy
 from conav_drake.world.world import CoNavWorld, base_lag_s, base_response, command_for_displacement
@@ -156,6 +156,22 @@ def test_lidar_points_are_world_axes_end_points_whatever_the_heading(heading):
 def test_lidar_format_is_checked():
     with pytest.raises(ConfigError, match="lidar_format: must be one of"):
         from_dict(ScenarioConfig, {"observation": {"lidar_format": "polar"}})
+
+
+def test_unseen_position_is_checked():
+    with pytest.raises(ConfigError, match="unseen_position_m y: must be finite"):
+        from_dict(ScenarioConfig, {"observation": {"unseen_position_m": [15.0, float("nan")]}})
+    with pytest.raises(ConfigError, match="unseen_position_m: must be two numbers"):
+        ObservationConfig(unseen_position_m=(1.0, 2.0, 3.0))
+
+
+def test_single_env_follows_its_constructor_seed():
+    config = scenario_config("circle_crossing", humans=3)
+    first, second = (CoNavEnv(config, seed=7).reset()[0] for _ in range(2))
+    for key in first:
+        np.testing.assert_array_equal(first[key], second[key])
+    other = CoNavEnv(config, seed=8).reset()[0]
+    assert not np.array_equal(first["robot_node"], other["robot_node"])
 
 
 def test_gymnasium_env_checker_and_vector_autoreset():
