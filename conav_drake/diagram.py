@@ -157,15 +157,29 @@ class CoNavDiagramConfig:
             check_positive(name, getattr(self, name))
         for name in ("detector_crop_x_m", "detector_crop_y_m"):
             check_range(name, getattr(self, name), 0.32, 3.2)
-        for name in ("detector_fold_batch_norm", "ekf_predict_to_output_time", "ekf_conservative_position"):
+        # The Python API and worker processes reach here without the YAML path's type checks: a
+        # string such as "false" would otherwise switch a flag on.
+        for name in ("filter", "stop", "lidar_noise", "detector_fold_batch_norm", "ekf_predict_to_output_time",
+                     "ekf_conservative_position"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
+        if self.crowd_reacts is not None and not isinstance(self.crowd_reacts, bool):
+            raise ConfigError(f"crowd_reacts: must be true, false or null, got {self.crowd_reacts!r}")
+        if self.humans is not None and (not isinstance(self.humans, int) or isinstance(self.humans, bool)):
+            raise ConfigError(f"humans: must be a whole number or null, got {self.humans!r}")
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not isinstance(getattr(self, name), (int, float)) or not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")
         _check_policy_name(self.policy)
-        if self.plant.time_step <= 0:
-            raise ConfigError("plant.time_step: must be > 0 (the velocity-controlled joints need a discrete plant)")
+        if not (math.isfinite(self.plant.time_step) and self.plant.time_step > 0):
+            raise ConfigError(f"plant.time_step: must be finite and > 0 (the velocity-controlled joints need a "
+                              f"discrete plant), got {self.plant.time_step}")
+        # Drake checks these only when the plant or the simulator is built, some by ending the process.
+        for section, name in (("plant", "penetration_allowance"), ("plant", "stiction_tolerance"),
+                              ("simulator", "max_step_size"), ("simulator", "accuracy")):
+            check_positive(f"{section}.{name}", getattr(getattr(self, section), name))
+        check_range("plant.sap_near_rigid_threshold", self.plant.sap_near_rigid_threshold, 0.0, None)
+        check_range("simulator.target_realtime_rate", self.simulator.target_realtime_rate, 0.0, None)
         for name, allowed in PLANT_CHOICES.items():
             if getattr(self.plant, name) not in allowed:
                 raise ConfigError(f"plant.{name}: must be one of {list(allowed)}, got {getattr(self.plant, name)!r}")
@@ -174,8 +188,8 @@ class CoNavDiagramConfig:
         if self.simulator.integration_scheme not in GetIntegrationSchemes():
             raise ConfigError(f"simulator.integration_scheme: must be one of {GetIntegrationSchemes()}, "
                               f"got {self.simulator.integration_scheme!r}")
-        if self.stop_period_s is not None and not (math.isfinite(self.stop_period_s)
-                                                   and self.stop_period_s >= self.plant.time_step):
+        if self.stop and self.stop_period_s is not None and not (math.isfinite(self.stop_period_s)
+                                                                 and self.stop_period_s >= self.plant.time_step):
             raise ConfigError(f"stop_period_s: must be null or finite and >= plant.time_step "
                               f"({self.plant.time_step} s), got {self.stop_period_s}")
         if not isinstance(self.safety_stop, SafetyStopConfig):

@@ -64,6 +64,13 @@ def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_err
         ("plant:\n  time_step: true\n", r"plant.time_step: must be a number, got True"),
         ("humans: five\n", r"humans: must be a number, got 'five'"),  # an optional field
         ("filter: maybe\n", r"filter: must be true or false, got 'maybe'"),
+        # Drake checks these only at build time, some by ending the process.
+        ("plant:\n  time_step: .nan\n", r"plant.time_step: must be finite and > 0"),
+        ("stop_period_s: null\nplant:\n  time_step: .nan\n", r"plant.time_step: must be finite and > 0"),
+        ("plant:\n  stiction_tolerance: -1.0\n", r"plant.stiction_tolerance: must be > 0, got -1.0"),
+        ("plant:\n  penetration_allowance: 0.0\n", r"plant.penetration_allowance: must be > 0"),
+        ("simulator:\n  max_step_size: -1.0\n", r"simulator.max_step_size: must be > 0"),
+        ("simulator:\n  target_realtime_rate: -1.0\n", r"simulator.target_realtime_rate: must be in \[0.0, inf\]"),
     ):
         path.write_text(text)
         with pytest.raises(ConfigError, match=message):
@@ -76,6 +83,17 @@ def test_bad_values_of_the_embedded_drake_configs_and_nested_typos_are_clear_err
         for value in allowed:
             config = type(CoNavDiagramConfig().plant)(time_step=0.01, **{name: value})
             AddMultibodyPlant(config, DiagramBuilder())
+
+
+def test_the_python_api_checks_the_types_the_yaml_path_checks():
+    for name, value in (("filter", "false"), ("stop", "no"), ("lidar_noise", 0), ("crowd_reacts", "no")):
+        with pytest.raises(ConfigError, match=f"{name}: must be true"):
+            CoNavDiagramConfig(**{name: value})
+    with pytest.raises(ConfigError, match="humans: must be a whole number or null, got 2.5"):
+        CoNavDiagramConfig(humans=2.5)
+    assert CoNavDiagramConfig(crowd_reacts=None, humans=3).humans == 3
+    # With the stop off no stop period has to fit the plant's step.
+    assert CoNavDiagramConfig(stop=False, plant=type(CoNavDiagramConfig().plant)(time_step=0.1)).stop is False
 
 
 def test_values_that_need_the_scenario_are_errors_when_the_config_loads(tmp_path):
