@@ -39,6 +39,7 @@ class PlanarLidar(LeafSystem):
         lidar_frame: Frame,
         model: LidarModel | None = None,
         period_s: float = 0.1,
+        offset_s: float = 0.0,
         seed: int = 0,
         noisy: bool = True,
         excluded_bodies=(),
@@ -62,7 +63,7 @@ class PlanarLidar(LeafSystem):
         # The noise RNG's state is numeric (rng_state): Drake deep-copies abstract state per update.
         self._rng = self.DeclareDiscreteState(rng_to_vector(np.random.default_rng(seed)))
         self._scratch_rng = np.random.default_rng(seed)  # a calculator: loaded from the context each scan
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._scan)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, offset_s, self._scan)
         self.DeclareForcedUnrestrictedUpdateEvent(self._scan)  # ExecuteForcedEvents: scan now
         self.DeclareStateOutputPort("ranges", self._ranges)
         self.DeclareStateOutputPort("lidar_pose", self._pose)
