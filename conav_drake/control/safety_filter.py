@@ -174,6 +174,10 @@ class OsqpSettings:
     eps_rel: float = 3e-3
     max_iter: int = 4000
     polishing: bool = True
+    # True: each tick's solve starts from the slot's previous solution and the rho OSQP adapted
+    # to. False: every tick starts afresh, from zero iterates and `rho`, so an answer depends on
+    # its tick alone (what a resumed training run needs). The filter resets the iterates itself:
+    # OSQP's warm_start(), which the filter calls after a failed solve, switches OSQP's own flag on.
     warm_starting: bool = True
     polish_refine_iter: int = 5
     rho: float = 0.1
@@ -742,6 +746,9 @@ class SafetyFilter:
         solver = problem._solver
         solver.update_data_vec(q, l, None)
         solver.update_data_mat(None, None, Ax, None)
+        if not self.config.osqp.warm_starting:
+            solver.update_rho(self.config.osqp.rho)
+            solver.warm_start(np.zeros(len(q)), np.zeros(len(l)))
         with _quiet_c_stdout:
             solver.solve()
         info = solver.info

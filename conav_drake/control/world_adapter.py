@@ -320,11 +320,13 @@ def behind_safety_layer(policy, world, scenario, safety_filter: bool = True, sto
 
 
 def stateless_filter_layer(world, config: SafetyFilterConfig, human_source: HumanSource = "truth") -> FilterLayer:
-    """A FilterLayer whose OSQP problems keep no state between ticks (no warm start, fixed rho), so
-    a resumed training run does not depend on solver state its checkpoint does not hold; its only
-    memory is the gait-velocity estimate (`FilterLayer.memory_tensors`), which the run's
-    state saves."""
-    stateless = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False, adaptive_rho=False))
+    """A FilterLayer whose OSQP problems keep no state between ticks (each tick's solve starts from
+    zero iterates and the configured rho, `OsqpSettings.warm_starting` false), so a resumed
+    training run does not depend on solver state its checkpoint does not hold; its only memory is
+    the gait-velocity estimate (`FilterLayer.memory_tensors`), which the run's state saves. Rho
+    still adapts within a solve, as in the deployed filter (before session 20 it was fixed, and
+    4 % of the ticks ran out of iterations and braked)."""
+    stateless = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False))
     return FilterLayer(world, stateless, human_source)
 
 
@@ -334,7 +336,7 @@ class SafetyLayerEnv:
     policy learns to move within the limits it will be deployed with.
 
     The policy's own actions stay what PPO scores; the layer is part of the environment. The
-    filter's OSQP problems are stateless here (no warm start, fixed rho), so a resumed run gives
+    filter's OSQP problems are stateless here (`stateless_filter_layer`), so a resumed run gives
     the same bits as an uninterrupted one; `state_dict` holds the rest (the last observation, the
     stop's memory, the filter's gait-velocity estimate).
 

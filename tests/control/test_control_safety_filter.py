@@ -459,3 +459,22 @@ def test_the_problems_are_set_up_once_then_updated_in_place_with_warm_start_and_
         pass
     assert sum(outcome != "pass" for outcome in outcomes) > 100  # ticks that reached OSQP
     assert len(setups) == at_construction  # each tick changed the data in place
+
+
+def test_without_warm_starting_each_answer_depends_on_its_tick_alone():
+    """warm_starting false (the training layer's filter): a filter that has run a stream gives, on
+    every tick, the bits a new filter gives on that tick alone, and it brakes no more than the
+    deployed one. OSQP's warm_start() after a failed solve switches its own flag back on, and
+    rho adapts, so the filter resets both before each solve."""
+    config = SafetyFilterConfig()
+    fresh = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False))
+    deployed = SafetyFilter()
+    ticks = [(state, u) for state, u, _ in closed_loop_problems(np.random.default_rng(0), 600,
+                                                                lambda s, u, g: deployed.filter(s, u).u)]
+    streamed = SafetyFilter(fresh)
+    stream = [streamed.filter(state, u) for state, u in ticks]
+    assert sum(r.outcome == "relaxed" for r in stream) > 100  # infeasible ticks, each ending in a warm_start()
+    assert not any(r.outcome == "brake" for r in stream)
+    for k in range(0, len(ticks), 7):
+        alone = SafetyFilter(fresh).filter(*ticks[k])
+        assert np.array_equal(alone.u, stream[k].u) and alone.outcome == stream[k].outcome, k
