@@ -103,6 +103,11 @@ class AblationConfig:
                     raise ConfigError(f"{name}: {value!r} is not one of {list(allowed)}")
         if not self.stops or not self.humans:
             raise ConfigError("stops and humans: must not be empty")
+        for name in ("policies", "scenarios", "filters", "stops", "humans"):
+            values = list(getattr(self, name))
+            repeated = sorted({repr(v) for v in values if values.count(v) > 1})
+            if repeated:  # a repeated value would run its cells twice and list them twice
+                raise ConfigError(f"{name}: each value once, got {', '.join(repeated)} more than once")
         if "off" in self.filter_variants:
             raise ConfigError("filter_variants: 'off' is reserved for the unfiltered arm")
         for i, count in enumerate(self.humans):

@@ -89,6 +89,7 @@ import dataclasses
 import itertools
 import math
 import os
+import sys
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -114,15 +115,21 @@ _C_STDOUT = ctypes.c_void_p.in_dll(_LIBC, "stdout")
 _NULL_FD = os.open(os.devnull, os.O_WRONLY)
 
 
+_NULL_TEXT = open(os.devnull, "w")  # noqa: SIM115 (held for the process's life)
+
+
 class _QuietCStdout:
-    """fd 1 -> /dev/null while OSQP runs; libc's stdout buffer is flushed on both sides."""
+    """fd 1 -> /dev/null while OSQP runs; libc's stdout buffer is flushed on both sides. Python's
+    sys.stdout too: the extension prints its errors (e.g. refused data) through it."""
 
     def __enter__(self) -> None:
         _LIBC.fflush(_C_STDOUT)
         self._saved = os.dup(1)
         os.dup2(_NULL_FD, 1)
+        self._python_stdout, sys.stdout = sys.stdout, _NULL_TEXT
 
     def __exit__(self, *exc) -> None:
+        sys.stdout = self._python_stdout
         _LIBC.fflush(_C_STDOUT)
         os.dup2(self._saved, 1)
         os.close(self._saved)
@@ -134,6 +141,7 @@ _quiet_c_stdout = _QuietCStdout()
 # Push-out direction when a centre sits exactly on the robot's (any unit vector is a valid row).
 _DEGENERATE_NORMAL = (1.0, 0.0)
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_DATA_REJECTED = -1  # not an OSQP status: the in-place update refused the tick's data
 _ALL = itertools.repeat(True)  # the mask of a list without one
 
 
@@ -519,10 +527,10 @@ class SafetyFilter:
         beyond the discs are unused (a = 0, b = -inf). (OSQP's warm start of a row's dual comes
         from whichever row held that place when the same problem size was last used.)
         """
-        if count == 0:
-            return math.inf
         gaps = [math.sqrt((x - cx) * (x - cx) + (y - cy) * (y - cy)) - radius - clearance
                 for cx, cy, _, _, clearance in discs]
+        if count == 0:  # no rows, but the speed table still reads the nearest gap
+            return min(gaps, default=math.inf)
         keep = range(len(discs))
         if len(discs) > count:
             keep = sorted(sorted(keep, key=gaps.__getitem__)[:count])
@@ -744,12 +752,14 @@ class SafetyFilter:
         within OSQP's bounds. Setup, warm starts and settings go through the wrapper.
         """
         solver = problem._solver
-        solver.update_data_vec(q, l, None)
-        solver.update_data_mat(None, None, Ax, None)
-        if not self.config.osqp.warm_starting:
-            solver.update_rho(self.config.osqp.rho)
-            solver.warm_start(np.zeros(len(q)), np.zeros(len(l)))
         with _quiet_c_stdout:
+            # OSQP refuses data beyond its infinity (1e30, e.g. from a diverged estimate) and keeps
+            # the previous tick's: a failed solve (the brake, if the soft problem's fails too).
+            if solver.update_data_vec(q, l, None) or solver.update_data_mat(None, None, Ax, None):
+                return np.full(len(q), np.nan), _DATA_REJECTED, "data rejected", 0.0, 0
+            if not self.config.osqp.warm_starting:
+                solver.update_rho(self.config.osqp.rho)
+                solver.warm_start(np.zeros(len(q)), np.zeros(len(l)))
             solver.solve()
         info = solver.info
         status_val = info.status_val

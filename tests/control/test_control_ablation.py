@@ -80,7 +80,9 @@ def test_a_grid_whose_layer_would_steer_into_furniture_stops_before_it_starts(ov
      ({"scenarios": ["moon"]}, "scenarios"), ({"episodes": 0}, "episodes"),
      ({"stops": ["maybe"]}, "stops"), ({"seed": -1}, r"seed: must be an integer >= 0"),
      # A nested config's error names its place, even where the field's name starts like it.
-     ({"stop": {"stop_distance_m": -1}}, r"^stop\.stop_distance_m: must be > 0")],
+     ({"stop": {"stop_distance_m": -1}}, r"^stop\.stop_distance_m: must be > 0"),
+     ({"policies": ["orca", "straight", "orca"]}, r"policies: each value once, got 'orca' more than once"),
+     ({"humans": [5, 5]}, r"humans: each value once, got 5 more than once")],
 )
 def test_bad_config_fields_are_named(override, field):
     with pytest.raises(ConfigError, match=field):

@@ -45,6 +45,8 @@ def test_joosse_table_lowers_the_cap_near_a_human_only():
     result = f.filter(near, [-1.0, 0.0])  # gap 2 - 0.62 - 0.3 = 1.08 m < 1.2 m
     assert result.speed_cap_mps == 0.4
     np.testing.assert_allclose(result.u, [-0.4, 0.0], atol=1e-6)
+    # With no collision rows (max_humans 0) the table still reads the nearest human.
+    assert SafetyFilter(SafetyFilterConfig(max_humans=0)).filter(near, [-1.0, 0.0]).speed_cap_mps == 0.4
 
 
 def test_head_on_human_keeps_the_exact_barrier_condition():
@@ -196,6 +198,20 @@ def test_solver_failure_falls_back_to_the_brake():
     assert result.outcome == "brake"
     assert result.solver_status != "solved"
     np.testing.assert_array_equal(result.u, [0.0, 0.0])
+
+
+def test_data_osqp_refuses_brakes_instead_of_answering_the_previous_tick(capfd):
+    f = SafetyFilter()
+    closing = scene(human_positions=[[0.0, 0.65], [0.0, -0.65]], human_velocities=[[0.0, -1.0], [0.0, 1.0]],
+                    human_radii=[0.3, 0.3], patient_position=[-0.45, 0.0])
+    assert f.filter(closing, [0.6, 0.3]).outcome == "relaxed"
+    # Finite, but beyond OSQP's infinity (1e30): a diverged gait-velocity estimate.
+    diverged = scene(patient_position=[-0.45, 0.0], patient_velocity=[1e31, 0.0])
+    result = f.filter(diverged, [-0.2, 0.9])
+    assert (result.outcome, result.solver_status) == ("brake", "data rejected")
+    np.testing.assert_array_equal(result.u, [0.0, 0.0])
+    assert "ERROR" not in capfd.readouterr().out  # OSQP's C message is kept off the terminal
+    assert f.filter(closing, [0.6, 0.3]).outcome == "relaxed"  # the next tick solves again
 
 
 def test_masked_humans_are_ignored():

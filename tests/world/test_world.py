@@ -14,7 +14,14 @@ from conav_drake.platform import (
     FRONT_LIDAR_XY_YAW,
     HANDLE_IN_BASE,
 )
-from conav_drake.world.config import SCENARIO_DIR, ObservationConfig, RewardConfig, RobotConfig, ScenarioConfig, scenario_config
+from conav_drake.world.config import (
+    SCENARIO_DIR,
+    ObservationConfig,
+    RewardConfig,
+    RobotConfig,
+    ScenarioConfig,
+    scenario_config,
+)
 from conav_drake.world.envs import CoNavEnv, CoNavVectorEnv
 from conav_drake.world.policies import make_policy
 from conav_drake.world.world import CoNavWorld, base_lag_s, base_response, command_for_displacement
