@@ -37,8 +37,9 @@ def trapezoidal_polyline(
     cruise_time = (total - 2 * ramp_length) / peak
     duration = 2 * ramp_time + cruise_time
 
-    times = np.arange(0.0, duration + 0.5 * dt, dt)
-    times[-1] = min(times[-1], duration)
+    times = np.arange(0.0, duration, dt)
+    times = times[times < duration - 1e-9]
+    times = np.append(times, duration)  # the arrival itself, however duration divides by dt
     accel_phase = times < ramp_time
     decel_phase = times > ramp_time + cruise_time
     s = np.where(accel_phase, 0.5 * max_acceleration * times**2, ramp_length + peak * (times - ramp_time))

@@ -39,3 +39,14 @@ def test_gait_antiphase_and_still_at_rest():
     assert np.abs(hips[:, 0]).max() == pytest.approx(np.arcsin(0.5 * (1.0 / 1.75) / 0.9), rel=1e-3)
     still, _ = hip_pitch_angles(times, np.zeros_like(times), 0.9)
     assert np.all(still == 0)
+
+
+@pytest.mark.parametrize("length, speed", [(1.02, 0.5), (2.3, 0.6), (2.0, 0.5)])
+def test_the_samples_end_at_the_arrival_at_rest(length, speed):
+    times, positions, velocities = trapezoidal_polyline(np.array([[0.0, 0.0], [length, 0.0]]), speed, 0.5, 0.1)
+    peak = min(speed, np.sqrt(length * 0.5))
+    assert times[-1] == pytest.approx(2 * peak / 0.5 + (length - peak**2 / 0.5) / peak)
+    assert np.all(np.diff(times) > 0) and np.all(np.diff(times) <= 0.1 + 1e-12)
+    np.testing.assert_allclose(positions[-1], [length, 0.0], atol=1e-12)
+    np.testing.assert_allclose(velocities[-1], [0.0, 0.0], atol=1e-12)
+

@@ -124,6 +124,7 @@ class GaitEkf:
         self.covariance: np.ndarray | None = None
         self.time_since_update_s = 0.0
         self.last_nis: float | None = None
+        self.tracks_started = 0  # initialise() calls: a new track, also one that replaces a dropped one within a scan
 
     @property
     def initialised(self) -> bool:
@@ -142,6 +143,7 @@ class GaitEkf:
         self.covariance = np.diag([std_m**2, std_m**2, self.config.initial_velocity_std_mps**2,
                                    self.config.initial_velocity_std_mps**2])
         self.time_since_update_s = 0.0
+        self.tracks_started += 1
 
     def predict(self, dt: float, odometry=(0.0, 0.0, 0.0)) -> None:
         """Advance by dt and re-express in the robot frame moved by `odometry` (dx, dy, dtheta)."""

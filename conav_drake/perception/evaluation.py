@@ -140,13 +140,14 @@ def run_tracker(episodes: Episodes, detections: list[Detections], config: Patien
         started = None
         for t in range(steps):
             odometry = np.zeros(3) if t == 0 else increments[b, t - 1] + rng.normal(0.0, odometry_noise_std)
-            was_tracking = tracker.ekf.initialised
+            tracks_before = tracker.ekf.tracks_started
             found = detections[b * steps + t]
             estimate = tracker.step(found.positions, found.scores, dt, odometry)
             if not estimate.has_patient:
                 started = None
                 continue
-            if started is None or not was_tracking:
+            # A new track, also one acquired in the scan that dropped a coasting one: its warm-up restarts.
+            if started is None or tracker.ekf.tracks_started != tracks_before:
                 started = t
             log.tracked[b, t] = True
             log.position[b, t], log.velocity[b, t] = estimate.position, estimate.velocity

@@ -51,7 +51,9 @@ def precision_recall(detections, truths, radius: float, thresholds: np.ndarray):
 
 
 def average_precision(detections, truths, radius: float, levels: int = 40) -> float:
-    """AP at the association radius; the score thresholds are quantiles of all detection scores."""
+    """AP at the association radius; the score thresholds are `levels` quantiles of all detection
+    scores (each is a Hungarian matching of every scan), which reads slightly lower than AP at
+    every distinct score (0.003-0.008 on random sets: docs/perception.md)."""
     scores = np.concatenate([s for _, s in detections]) if detections else np.zeros(0)
     if scores.size == 0 or sum(t.shape[0] for t in truths) == 0:
         return 0.0

@@ -113,3 +113,27 @@ def test_two_second_occlusion_coasts_with_growing_covariance_then_recovers(detec
     assert np.all(log.identity[:, hidden_to + 5:] == 0)
     error = np.linalg.norm(log.position[:, -1] - episodes.patient_position_in_robot[:, -1], axis=-1)
     assert np.all(error < 0.1)
+
+
+def test_a_track_acquired_in_the_scan_that_drops_the_old_one_restarts_its_warm_up():
+    """A coasting track dropped inside predict() and a new pair acquired in the same scan: the new
+    track's since_start restarts at 0, so the metrics skip its warm-up."""
+    from conav_drake.perception.detectors import Detections
+
+    scene = SceneConfig(max_other_people=0, max_clutter_objects=0, wall_probability=0.0)
+    episodes = simulate_episodes(scene, 1, 80, seed=5)
+    legs = episodes.legs_lidar[0, :, :2]
+    gap = range(10, 39)  # ends in the scan where the coasting track times out
+    detections = [Detections(np.zeros((0, 2)), np.zeros(0)) if t in gap else Detections(legs[t].copy(), np.ones(2))
+                  for t in range(80)]
+    config = PatientTrackerConfig()
+    tracker, fresh = PatientTracker(config), []
+    for t, found in enumerate(detections):
+        started = tracker.ekf.tracks_started
+        tracker.step(found.positions, found.scores, scene.dt_s)
+        if tracker.ekf.tracks_started != started:
+            fresh.append(t)
+    assert fresh == [0, 39]
+    log = run_tracker(episodes, detections, config, (0.0, 0.0, 0.0), seed=0)
+    assert log.tracked[0, 38] and log.tracked[0, 39]  # tracked through the scan: no gap in the log
+    assert log.since_start[0, 39] == 0.0 and log.since_start[0, 40] == pytest.approx(scene.dt_s)
