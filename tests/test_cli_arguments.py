@@ -32,6 +32,12 @@ CASES = [
     (["train", "--model", "v1", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
     (["ablate", "--output-dir", "{tmp}/a_file"], "argument --output-dir: {tmp}/a_file is a file, not a directory"),
     (["diagram", "--out", "{tmp}/a_file"], "argument --out: {tmp}/a_file is a file, not a directory"),
+    # A folder that cannot be made fails here, not when the results are written after the work.
+    (["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--json", "{tmp}/a_file/e.json"],
+     "argument --json: {tmp}/a_file/e.json: {tmp}/a_file is a file, not a directory"),
+    (["simulate", "--html", "{tmp}/a_file/deeper/s.html"], "argument --html: {tmp}/a_file/deeper/s.html: {tmp}/a_file is a file"),
+    (["ablate", "--output-dir", "{tmp}/a_file/x"], "argument --output-dir: {tmp}/a_file/x: {tmp}/a_file is a file"),
+    (["train", "--model", "v1", "--out", "{tmp}/a_file/run"], "argument --out: {tmp}/a_file/run: {tmp}/a_file is a file"),
     (["ablate", "--ray", ""], "argument --ray: must be 'local', 'auto', HOST:PORT or ray://HOST:PORT, got ''"),
     (["ablate", "--ray", "http://x"], "argument --ray: must be 'local', 'auto', HOST:PORT"),
     (["diagram", "--name", "../escaped"], "argument --name: must be a file name stem"),
@@ -70,3 +76,15 @@ def test_evaluate_names_a_bad_count_in_one_line(capsys, flags, message):
     assert main(["evaluate", "--policy", "straight", "--scenario", "circle_crossing", *flags]) == 2
     error = capsys.readouterr().err
     assert message in error and "Traceback" not in error
+
+
+def test_ablate_checks_the_configs_output_dir_before_the_grid_runs(tmp_path, capsys):
+    (tmp_path / "a_file").write_text("")
+    config = tmp_path / "grid.yaml"
+    config.write_text(f"policies: [straight]\nfilters: ['off']\nstops: ['off']\nhumans: [1]\n"
+                      f"scenarios: [circle_crossing]\nepisodes: 1\noutput_dir: {tmp_path}/a_file/out\n")
+    assert main(["ablate", "--config", str(config)]) == 2
+    error = capsys.readouterr().err
+    assert f"output_dir: {tmp_path}/a_file/out: {tmp_path}/a_file is a file, not a directory" in error
+    assert "Traceback" not in error
+

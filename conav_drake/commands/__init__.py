@@ -1,6 +1,7 @@
 """The `conav` subcommands (one module each) and what their options share."""
 
 import argparse
+import os
 from pathlib import Path
 
 from conav_drake.policy.shipped import SHIPPED_MODELS  # no torch: cheap
@@ -41,15 +42,29 @@ def humans(text: str) -> int:
     return _whole_number(text, MAX_HUMANS)
 
 
+def _creatable(path: Path, text: str) -> None:
+    """Raises argparse's error unless the folders up to `path` exist or can be made: the nearest
+    existing one must be a writable directory (else the write fails after all the work is done)."""
+    ancestor = path.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {ancestor} is a file, not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text}: {ancestor} is not writable")
+
+
 def output_file(*suffixes: str):
     """argparse type of an output file: a path that is not a directory, ending in one of
-    `suffixes` when given (a plot's format is its suffix), checked before any work is done."""
+    `suffixes` when given (a plot's format is its suffix), whose folder exists or can be made:
+    checked before any work is done."""
     def check(text: str) -> Path:
         path = Path(text)
         if path.is_dir():
             raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
         if suffixes and path.suffix.lower() not in suffixes:
             raise argparse.ArgumentTypeError(f"must end in one of {list(suffixes)}, got {text!r}")
+        _creatable(path, text)
         return path
 
     return check
@@ -60,8 +75,10 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf", ".jpg", ".jpeg", ".eps", ".ps", ".tif",
 
 
 def output_dir(text: str):
-    """argparse type of an output directory: a path that is not an existing file."""
+    """argparse type of an output directory: a path that is not an existing file and that exists
+    or can be made."""
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text} is a file, not a directory")
+    _creatable(path / "file", text)
     return path

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from conav_drake.commands import optional_yes
-    from conav_drake.config import load_yaml
+    from conav_drake.config import ConfigError, load_yaml
     from conav_drake.control.ablation import AblationConfig, run_grid, write_report
 
     config = load_yaml(AblationConfig, args.config)
@@ -72,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
     if args.output_dir is not None:
         overrides["output_dir"] = str(args.output_dir)
     config = dataclasses.replace(config, **overrides)  # __post_init__ re-validates
+    try:  # the config's output_dir too, before the grid runs rather than after
+        output_dir(config.output_dir)
+    except argparse.ArgumentTypeError as error:
+        raise ConfigError(f"output_dir: {error}") from None
     results = run_grid(config, ray_address=args.ray)
     paths = write_report(config, results, Path(config.output_dir))
     print((Path(paths["markdown"])).read_text())
