@@ -88,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
         show_progress=not args.no_progress,
     )
     info = metadata["training"]
+    if info["steps"] < info["planned_steps"]:
+        print(f"checkpointed {args.checkpoint} at step {info['steps']} of {info['planned_steps']} "
+              f"(validation loss {info['final_validation_loss']}); --resume finishes it and writes {args.weights}")
+        return 0
     print(f"wrote {args.weights} ({metadata['parameters']} parameters, {info['steps']} steps, "
           f"validation loss {info['final_validation_loss']}, {info['wall_time_s']} s)")
     return 0

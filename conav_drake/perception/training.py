@@ -136,7 +136,9 @@ def train_unet(
     """Trains (or resumes) and exports the U-Net; returns the metadata written next to the weights.
 
     stop_after: run at most this many steps now (checkpointed; `resume` continues the same
-    schedule later), e.g. to split a long run over sessions.
+    schedule later), e.g. to split a long run over sessions. A run that stops before
+    `config.steps` writes no weights (`weights_path` may be the shipped detector): its metadata
+    says how far it got. Without `resume`, an existing checkpoint is refused, not overwritten.
     """
     from tqdm import tqdm
 
@@ -147,6 +149,9 @@ def train_unet(
     start_step, previous_seconds = 0, 0.0
     if resume and checkpoint_path.is_file():
         start_step, previous_seconds = _load_checkpoint(checkpoint_path, model, optimizer, config)
+    elif checkpoint_path.is_file():
+        raise ConfigError(f"--checkpoint: {checkpoint_path} already holds a run; pass --resume to continue it, "
+                          f"or move it away to start afresh")
     elif resume:
         print(f"no checkpoint at {checkpoint_path}; starting from step 0")
 
@@ -231,7 +236,8 @@ def train_unet(
         "parameters": int(sum(p.numel() for p in model.parameters())),
         "grid": to_dict(config.scene.grid),
     }
-    save_unet(model, weights_path, metadata)
+    if end_step >= config.steps:
+        save_unet(model, weights_path, metadata)
     return metadata
 
 

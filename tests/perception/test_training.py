@@ -39,6 +39,9 @@ def test_resuming_reproduces_an_uninterrupted_run(tmp_path):
     train(tmp_path, 10, name="straight")
     interrupted = train(tmp_path, 10, name="split", stop_after=5)
     assert interrupted["training"]["steps"] == 5
+    assert not (tmp_path / "split.safetensors").exists()  # an unfinished run exports nothing
+    with pytest.raises(ConfigError, match=r"--checkpoint: .*split.pt already holds a run; pass --resume"):
+        train(tmp_path, 10, name="split")  # not started afresh over it
     metadata = train(tmp_path, 10, resume=True, name="split")
     assert metadata["training"]["resumed_from_step"] == 5
     straight, _ = load_unet(tmp_path / "straight.safetensors")
