@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import numpy as np
 
+from conav_drake.commands import output_file
 from conav_drake.policy.runner import load_any_policy, scenario_for_policy
 from conav_drake.world.config import scenario_config
 from conav_drake.world.policies import make_policy
@@ -68,7 +68,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--envs", type=int, default=64)
     parser.add_argument("--seed", type=int, default=500)
-    parser.add_argument("--json", type=Path)
+    parser.add_argument("--json", type=output_file())
     args = parser.parse_args()
     rows = [row for name in args.policies
             for row in pause_response(name, args.scenario, args.humans, args.steps, args.envs, args.seed)]
@@ -79,8 +79,14 @@ def main() -> None:
         print(f"| {row['policy']} | {row['d_pr_m'][0]:.2f}-{row['d_pr_m'][1]:.2f} | {row['steps']} | "
               + " | ".join("-" if value is None else f"{value:+.2f}" for value in cells) + " |")
     if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"rows": rows}, indent=1))
 
 
 if __name__ == "__main__":
-    main()
+    from conav_drake.config import ConfigError
+
+    try:
+        main()
+    except ConfigError as error:  # a bad option value: one line, not a traceback
+        raise SystemExit(f"pause_response: {error}") from None

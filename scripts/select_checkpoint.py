@@ -76,4 +76,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from conav_drake.config import ConfigError
+
+    try:
+        main()
+    except ConfigError as error:  # a bad option value: one line, not a traceback
+        raise SystemExit(f"select_checkpoint: {error}") from None

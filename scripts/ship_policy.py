@@ -9,13 +9,16 @@ started from, all read from the checkpoint's metadata).
 
 from __future__ import annotations
 
+import argparse
 import shutil
 import sys
 from pathlib import Path
 
+from conav_drake.config import ConfigError
 from conav_drake.policy.checkpoint import load_policy, read_metadata
 from conav_drake.policy.network import parameter_breakdown
 from conav_drake.policy.ppo import PPOTrainer
+from conav_drake.policy.shipped import SHIPPED_MODELS
 
 DESTINATION = Path(__file__).resolve().parent.parent / "models" / "policies"
 
@@ -26,10 +29,21 @@ def describe(training: dict) -> str:
             f"- machine: {training.get('machine')}\n")
 
 
-def main(model: str, run_dir: str, checkpoint: str | None = None) -> None:
+def ship(model: str, run_dir: str, checkpoint: str | None = None) -> None:
+    if model not in SHIPPED_MODELS:
+        raise ConfigError(f"MODEL: must be one of {list(SHIPPED_MODELS)}, got {model!r}")
     run = Path(run_dir)
     checkpoint = Path(checkpoint) if checkpoint else run / "policy.safetensors"
+    for path in (checkpoint, run / "log.csv"):
+        if not path.is_file():
+            raise ConfigError(f"{path}: not found (RUN_DIR must be a conav train output directory)")
     network, _ = load_policy(checkpoint)  # refuses a corrupt or foreign file
+    # A shipped name's network is its prefix (v1_layer is a V1): --policy MODEL and the tables
+    # would otherwise run one network under another's label.
+    expected = model.split("_")[0]
+    if network.config.variant != expected:
+        raise ConfigError(f"CHECKPOINT: {checkpoint} is a {network.config.variant} network, not the {expected} "
+                          f"that {model!r} is")
     metadata = read_metadata(checkpoint)
     training = metadata["training"]
     DESTINATION.mkdir(parents=True, exist_ok=True)
@@ -53,5 +67,19 @@ def main(model: str, run_dir: str, checkpoint: str | None = None) -> None:
     print(f"shipped {model} from {run}")
 
 
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", metavar="MODEL", help=f"the shipped name: one of {', '.join(SHIPPED_MODELS)}")
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="the conav train output directory")
+    parser.add_argument("checkpoint", metavar="CHECKPOINT", nargs="?", help="default RUN_DIR/policy.safetensors")
+    args = parser.parse_args(argv)
+    try:
+        ship(args.model, args.run_dir, args.checkpoint)
+    except ConfigError as error:
+        print(f"ship_policy: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
 if __name__ == "__main__":
-    main(*sys.argv[1:4])
+    sys.exit(main())
