@@ -177,6 +177,14 @@ def to_dict(config: Any) -> dict:
     return plain(config)
 
 
+def yaml_problem(error: yaml.YAMLError) -> str:
+    """A YAML syntax error in one line: where it is and what (PyYAML's own text runs over several,
+    quoting the file)."""
+    mark = getattr(error, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return f"not valid YAML{where}: {getattr(error, 'problem', None) or error}"
+
+
 def load_yaml(cls: type[T], path: str | Path) -> T:
     """Loads dataclass `cls` from a YAML file; errors name the file and the field."""
     path = Path(path)
@@ -185,7 +193,7 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
-        raise ConfigError(f"{path}: not valid YAML: {error}") from None
+        raise ConfigError(f"{path}: {yaml_problem(error)}") from None
     if data is None:  # as the diagram's loader: an empty file is more likely a mistake than a wish for defaults
         raise ConfigError(f"{path}: is empty: give at least one {cls.__name__} field, or leave the file out")
     try:

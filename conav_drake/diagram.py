@@ -31,7 +31,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, VectorLogSink
 
-from conav_drake.config import ConfigError, check_positive, check_range, check_seed
+from conav_drake.config import ConfigError, check_positive, check_range, check_seed, yaml_problem
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 from conav_drake.robot import (
     ActuationConfig,
@@ -290,9 +290,7 @@ def _yaml_problem(path: Path) -> str | None:
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        return f"not valid YAML{where}: {getattr(error, 'problem', None) or error}"
+        return yaml_problem(error)
     if data is None:
         return "is empty: give at least one CoNavDiagramConfig field, or leave the config file out"
 

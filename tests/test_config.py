@@ -76,8 +76,9 @@ def test_yaml_errors_name_the_file(tmp_path):
     with pytest.raises(ConfigError, match="config file not found"):
         load_yaml(Outer, tmp_path / "missing.yaml")
     path.write_text("inner: [unclosed\n")
-    with pytest.raises(ConfigError, match="not valid YAML"):
+    with pytest.raises(ConfigError, match=r"bad.yaml: not valid YAML at line 2, column 1: expected ',' or ']'") as raised:
         load_yaml(Outer, path)
+    assert "\n" not in str(raised.value)  # one line, as the diagram's loader gives it
 
 
 def test_the_cli_policy_help_names_every_policy():

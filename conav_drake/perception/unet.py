@@ -156,6 +156,7 @@ def save_unet(model: UNet, path: str | Path, metadata: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {name: tensor.detach().contiguous() for name, tensor in model.state_dict().items()}
     save_file(state, str(path))
+    path.chmod(0o644)  # safetensors creates its files owner-only; shipped weights are shared
     info = {"architecture": to_dict(model.config), **metadata}
     path.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
 

@@ -40,6 +40,7 @@ def save_policy(path: str | Path, network: CoNavNetwork, observation: dict | Non
     tensors = {name: t.detach().contiguous().cpu() for name, t in network.state_dict().items()}
     tmp = path.with_suffix(path.suffix + ".tmp")
     save_file(tensors, str(tmp), metadata=metadata)
+    tmp.chmod(0o644)  # safetensors creates its files owner-only; a policy is meant to be shared
     tmp.replace(path)
 
 

@@ -18,6 +18,7 @@ def test_round_trip(tmp_path):
     network = CoNavNetwork(NetworkConfig(variant="v2"))
     path = tmp_path / "p.safetensors"
     save_policy(path, network, observation={"max_humans": 10}, training={"steps": 123})
+    assert path.stat().st_mode & 0o777 == 0o644  # readable by others, like the shipped models
     loaded, metadata = load_policy(path)
     assert loaded.config == network.config
     assert metadata["observation"] == {"max_humans": 10} and metadata["training"]["steps"] == 123
