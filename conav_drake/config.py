@@ -182,7 +182,8 @@ def yaml_problem(error: yaml.YAMLError) -> str:
     quoting the file)."""
     mark = getattr(error, "problem_mark", None)
     where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-    return f"not valid YAML{where}: {getattr(error, 'problem', None) or error}"
+    what = getattr(error, "problem", None) or str(error).splitlines()[0]  # e.g. a ReaderError has no mark
+    return f"not valid YAML{where}: {what}"
 
 
 def load_yaml(cls: type[T], path: str | Path) -> T:

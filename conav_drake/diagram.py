@@ -19,6 +19,7 @@ it) and embeds Drake's MultibodyPlantConfig and SimulatorConfig.
 import copyreg
 import dataclasses
 import math
+import numbers
 import time
 from pathlib import Path
 from typing import Optional
@@ -166,8 +167,10 @@ class CoNavDiagramConfig:
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if self.crowd_reacts is not None and not isinstance(self.crowd_reacts, bool):
             raise ConfigError(f"crowd_reacts: must be true, false or null, got {self.crowd_reacts!r}")
-        if self.humans is not None and (not isinstance(self.humans, int) or isinstance(self.humans, bool)):
+        if self.humans is not None and (not isinstance(self.humans, numbers.Integral) or isinstance(self.humans, bool)):
             raise ConfigError(f"humans: must be a whole number or null, got {self.humans!r}")
+        if self.humans is not None:
+            self.humans = int(self.humans)  # a numpy integer too, as scenario_config takes it
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not isinstance(getattr(self, name), (int, float)) or not getattr(self, name) > 0:
                 raise ConfigError(f"{name}: must be > 0, got {getattr(self, name)}")

@@ -78,6 +78,13 @@ def test_evaluate_names_a_bad_count_in_one_line(capsys, flags, message):
     assert message in error and "Traceback" not in error
 
 
+def test_a_broken_link_on_an_output_path_is_refused(tmp_path, capsys):
+    (tmp_path / "gone").symlink_to(tmp_path / "no_such_target")
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--policy", "straight", "--scenario", "circle_crossing", "--json", f"{tmp_path}/gone/e.json"])
+    assert f"{tmp_path}/gone is a broken symbolic link" in capsys.readouterr().err
+
+
 def test_ablate_checks_the_configs_output_dir_before_the_grid_runs(tmp_path, capsys):
     (tmp_path / "a_file").write_text("")
     config = tmp_path / "grid.yaml"

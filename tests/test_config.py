@@ -79,6 +79,10 @@ def test_yaml_errors_name_the_file(tmp_path):
     with pytest.raises(ConfigError, match=r"bad.yaml: not valid YAML at line 2, column 1: expected ',' or ']'") as raised:
         load_yaml(Outer, path)
     assert "\n" not in str(raised.value)  # one line, as the diagram's loader gives it
+    path.write_bytes(b"inner: 1\x07\n")  # a ReaderError: no line and column, still one line
+    with pytest.raises(ConfigError, match=r"bad.yaml: not valid YAML: unacceptable character #x0007") as raised:
+        load_yaml(Outer, path)
+    assert "\n" not in str(raised.value)
 
 
 def test_the_cli_policy_help_names_every_policy():

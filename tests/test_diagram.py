@@ -92,6 +92,7 @@ def test_the_python_api_checks_the_types_the_yaml_path_checks():
     with pytest.raises(ConfigError, match="humans: must be a whole number or null, got 2.5"):
         CoNavDiagramConfig(humans=2.5)
     assert CoNavDiagramConfig(crowd_reacts=None, humans=3).humans == 3
+    assert type(CoNavDiagramConfig(humans=np.int64(4)).humans) is int
     # With the stop off no stop period has to fit the plant's step.
     assert CoNavDiagramConfig(stop=False, plant=type(CoNavDiagramConfig().plant)(time_step=0.1)).stop is False
 

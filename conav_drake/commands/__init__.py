@@ -46,8 +46,10 @@ def _creatable(path: Path, text: str) -> None:
     """Raises argparse's error unless the folders up to `path` exist or can be made: the nearest
     existing one must be a writable directory (else the write fails after all the work is done)."""
     ancestor = path.absolute().parent
-    while not ancestor.exists():
+    while not os.path.lexists(ancestor):
         ancestor = ancestor.parent
+    if ancestor.is_symlink() and not ancestor.exists():
+        raise argparse.ArgumentTypeError(f"{text}: {ancestor} is a broken symbolic link")
     if not ancestor.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: {ancestor} is a file, not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):

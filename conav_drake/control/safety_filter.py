@@ -90,6 +90,7 @@ import itertools
 import math
 import os
 import sys
+import threading
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -120,19 +121,30 @@ _NULL_TEXT = open(os.devnull, "w")  # noqa: SIM115 (held for the process's life)
 
 class _QuietCStdout:
     """fd 1 -> /dev/null while OSQP runs; libc's stdout buffer is flushed on both sides. Python's
-    sys.stdout too: the extension prints its errors (e.g. refused data) through it."""
+    sys.stdout too: the extension prints its errors (e.g. refused data) through it. Filters in
+    several threads share the redirection: the first to enter makes it, the last to leave undoes it."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._depth = 0
 
     def __enter__(self) -> None:
-        _LIBC.fflush(_C_STDOUT)
-        self._saved = os.dup(1)
-        os.dup2(_NULL_FD, 1)
-        self._python_stdout, sys.stdout = sys.stdout, _NULL_TEXT
+        with self._lock:
+            self._depth += 1
+            if self._depth == 1:
+                _LIBC.fflush(_C_STDOUT)
+                self._saved = os.dup(1)
+                os.dup2(_NULL_FD, 1)
+                self._python_stdout, sys.stdout = sys.stdout, _NULL_TEXT
 
     def __exit__(self, *exc) -> None:
-        sys.stdout = self._python_stdout
-        _LIBC.fflush(_C_STDOUT)
-        os.dup2(self._saved, 1)
-        os.close(self._saved)
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0:
+                sys.stdout = self._python_stdout
+                _LIBC.fflush(_C_STDOUT)
+                os.dup2(self._saved, 1)
+                os.close(self._saved)
 
 
 _quiet_c_stdout = _QuietCStdout()

@@ -477,20 +477,49 @@ def test_the_problems_are_set_up_once_then_updated_in_place_with_warm_start_and_
     assert len(setups) == at_construction  # each tick changed the data in place
 
 
-def test_without_warm_starting_each_answer_depends_on_its_tick_alone():
+@pytest.mark.parametrize("max_iter", [4000, 150])
+def test_without_warm_starting_each_answer_depends_on_its_tick_alone(max_iter):
     """warm_starting false (the training layer's filter): a filter that has run a stream gives, on
-    every tick, the bits a new filter gives on that tick alone, and it brakes no more than the
-    deployed one. OSQP's warm_start() after a failed solve switches its own flag back on, and
-    rho adapts, so the filter resets both before each solve."""
+    every tick, the bits and iterations a new filter gives on that tick alone. OSQP's warm_start()
+    after a failed solve switches its own flag back on (max_iter 150 makes some fail), and rho
+    adapts, so the filter resets both before each solve. At the default max_iter it brakes no more
+    than the deployed filter, which never brakes on these ticks."""
     config = SafetyFilterConfig()
-    fresh = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False))
+    fresh = dataclasses.replace(config, osqp=dataclasses.replace(config.osqp, warm_starting=False, max_iter=max_iter))
     deployed = SafetyFilter()
     ticks = [(state, u) for state, u, _ in closed_loop_problems(np.random.default_rng(0), 600,
                                                                 lambda s, u, g: deployed.filter(s, u).u)]
     streamed = SafetyFilter(fresh)
     stream = [streamed.filter(state, u) for state, u in ticks]
-    assert sum(r.outcome == "relaxed" for r in stream) > 100  # infeasible ticks, each ending in a warm_start()
-    assert not any(r.outcome == "brake" for r in stream)
+    brakes = sum(r.outcome == "brake" for r in stream)
+    assert sum(r.outcome == "relaxed" for r in stream) > 100
+    assert brakes == 0 if max_iter == 4000 else brakes > 10  # failed solves: each ends in a warm_start()
     for k in range(0, len(ticks), 7):
         alone = SafetyFilter(fresh).filter(*ticks[k])
         assert np.array_equal(alone.u, stream[k].u) and alone.outcome == stream[k].outcome, k
+        assert alone.iterations == stream[k].iterations, k  # the same start, not only the same answer
+
+
+def test_filters_in_threads_leave_the_output_as_they_found_it():
+    import os
+    import sys
+    import threading
+
+    ticks = [(state, u) for state, u, _ in closed_loop_problems(np.random.default_rng(1), 120, lambda s, u, g: u)]
+    stdout, fd1 = sys.stdout, os.readlink("/proc/self/fd/1") if os.path.exists("/proc/self/fd/1") else None
+    results = {}
+
+    def work(name):
+        f = SafetyFilter()
+        results[name] = [f.filter(state, u).u for state, u in ticks]
+
+    threads = [threading.Thread(target=work, args=(n,)) for n in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert sys.stdout is stdout
+    if fd1 is not None:
+        assert os.readlink("/proc/self/fd/1") == fd1
+    for name in range(1, 4):  # each thread's own filter: the same commands
+        np.testing.assert_array_equal(results[name], results[0])
