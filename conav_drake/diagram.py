@@ -62,7 +62,6 @@ PLANT_CHOICES = {
     "contact_surface_representation": ("triangle", "polygon"),
 }
 STAGE_OFFSET_S = 0.001  # between consecutive pipeline stages within a control tick
-LIDAR_OFFSET_S = STAGE_OFFSET_S / 2  # the scans: after the crowd's poses at t, before the detector
 
 
 # Drake's MultibodyPlantConfig and SimulatorConfig do not pickle; a CoNavDiagramConfig embedding
@@ -509,11 +508,8 @@ def make_conav_diagram(config: CoNavDiagramConfig, meshcat: Meshcat | None = Non
         ("front_lidar", robot.front_lidar_frame, config.front_lidar_period_s),
     )
     for index, (name, frame, period) in enumerate(mounts):
-        # Half a stage after the crowd's pose sample at t: at one instant Drake applies unrestricted
-        # updates (the scans) before discrete ones (the sample), so a scan at t saw the people
-        # where they were at the previous sample, 0.05 s (5 cm at walking speed) behind.
         lidar = add(name, PlanarLidar(
-            plant, scene_graph.model_inspector(), frame, lidar_model, period, offset_s=LIDAR_OFFSET_S,
+            plant, scene_graph.model_inspector(), frame, lidar_model, period,
             seed=config.seed * 2 + index, noisy=config.lidar_noise, excluded_bodies=robot.bodies,
         ))
         _connect(builder, lidar, geometry_query=scene_graph.get_query_output_port(),

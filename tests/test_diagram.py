@@ -217,7 +217,7 @@ def test_the_lidars_see_the_crowd_where_it_is_at_the_scan(monkeypatch):
     """Each scan's geometry puts a person where the crowd's human_states says they are at that time."""
     from pydrake.systems.analysis import Simulator
 
-    from conav_drake.diagram import LIDAR_OFFSET_S, initialize_context
+    from conav_drake.diagram import initialize_context
     from conav_drake.systems.planar_lidar import PlanarLidar
 
     seen, torso = [], []
@@ -238,15 +238,14 @@ def test_the_lidars_see_the_crowd_where_it_is_at_the_scan(monkeypatch):
     simulator.Initialize()
     crowd = built.systems["crowd_generator"]
     truth = {}
-    for scan_time in (0.1, 0.2, 0.25, 0.3, 0.4, 0.5):
-        t = round(scan_time + LIDAR_OFFSET_S, 6)
+    for t in (0.1, 0.2, 0.25, 0.3, 0.4, 0.5):
         simulator.AdvanceTo(t)  # the events at t run at the start of the next step
         truth[t] = crowd.GetOutputPort("human_states").Eval(crowd.GetMyContextFromRoot(context))[:2].copy()
     simulator.AdvanceTo(0.51)
     checked = [(t, xy) for t, xy in seen if round(t, 6) in truth]
     assert len(checked) >= 7  # rear scans at 0.1-0.5 s, front scans at 0.25 and 0.5 s
-    for t, xy in checked:  # poses sampled at most 0.5 ms before: within 1 mm; a sample behind is 5 cm
-        np.testing.assert_allclose(xy, truth[round(t, 6)], atol=1e-3)
+    for t, xy in checked:  # a sample behind would be 5 cm off at walking speed
+        np.testing.assert_allclose(xy, truth[round(t, 6)], atol=1e-9)
 
 
 def test_same_seed_same_episode():

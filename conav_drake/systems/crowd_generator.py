@@ -102,7 +102,8 @@ class CrowdGenerator(LeafSystem):
         # SceneGraph pulls poses at every plant step; sampling them at pose_period_s (20 Hz, faster
         # than the lidars) keeps that cached instead of recomputing 3 N transforms every 10 ms.
         self._pose_time = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(pose_period_s, 0.0, self._sample_pose_time)
+        # Unrestricted, so at a scan's instant it comes before the lidars' discrete updates.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(pose_period_s, 0.0, self._sample_pose_time)
         self.DeclareAbstractOutputPort(
             "human_poses",
             lambda: AbstractValue.Make(FramePoseVector()),
@@ -196,8 +197,8 @@ class CrowdGenerator(LeafSystem):
         state.get_mutable_discrete_state(self._tick_time).set_value([context.get_time()])
         stored_rng.set_value(rng_to_vector(world.rng))
 
-    def _sample_pose_time(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(int(self._pose_time)).SetFromVector([context.get_time()])
+    def _sample_pose_time(self, context, state) -> None:
+        state.get_mutable_discrete_state(self._pose_time).SetFromVector([context.get_time()])
 
     def _now(self, context, time: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (N, 2), velocities (N, 2) and walked distances (N,) at `time` (default: now)."""

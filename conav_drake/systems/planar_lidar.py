@@ -39,7 +39,6 @@ class PlanarLidar(LeafSystem):
         lidar_frame: Frame,
         model: LidarModel | None = None,
         period_s: float = 0.1,
-        offset_s: float = 0.0,
         seed: int = 0,
         noisy: bool = True,
         excluded_bodies=(),
@@ -63,8 +62,10 @@ class PlanarLidar(LeafSystem):
         # The noise RNG's state is numeric (rng_state): Drake deep-copies abstract state per update.
         self._rng = self.DeclareDiscreteState(rng_to_vector(np.random.default_rng(seed)))
         self._scratch_rng = np.random.default_rng(seed)  # a calculator: loaded from the context each scan
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, offset_s, self._scan)
-        self.DeclareForcedUnrestrictedUpdateEvent(self._scan)  # ExecuteForcedEvents: scan now
+        # A discrete update: at one instant Drake applies the unrestricted updates first (among
+        # them the crowd's pose sample), so a scan at t sees the people and the plant at t.
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._scan)
+        self.DeclareForcedDiscreteUpdateEvent(self._scan)  # ExecuteForcedEvents: scan now
         self.DeclareStateOutputPort("ranges", self._ranges)
         self.DeclareStateOutputPort("lidar_pose", self._pose)
 
@@ -82,7 +83,7 @@ class PlanarLidar(LeafSystem):
         return body_poses[int(self._body_index)] @ self._X_BL
 
     @timed
-    def _scan(self, context, state) -> None:
+    def _scan(self, context, discrete_state) -> None:
         query = self._geometry_query_input.Eval(context)
         X_WL = self.lidar_pose_in_world(context)
         pose = planar_pose(X_WL)  # (x, y, yaw) in the scan plane
@@ -94,12 +95,12 @@ class PlanarLidar(LeafSystem):
             range_min=self._model.range_min_m, max_range=self._model.range_max_m,
         )
         if self._noisy:
-            stored = state.get_mutable_discrete_state(self._rng)
+            stored = discrete_state.get_mutable_vector(self._rng)
             rng = load_rng(stored.get_value(), self._scratch_rng)
             ranges = self._model.corrupt(ranges, rng)
             stored.set_value(rng_to_vector(rng))
-        state.get_mutable_discrete_state(self._ranges).SetFromVector(ranges)
-        state.get_mutable_discrete_state(self._pose).SetFromVector(pose)
+        discrete_state.get_mutable_vector(self._ranges).SetFromVector(ranges)
+        discrete_state.get_mutable_vector(self._pose).SetFromVector(pose)
 
 
 __all__ = ["PlanarLidar"]
