@@ -1,8 +1,9 @@
 """Published facts of the robotic walking assistant, in one place and without pydrake.
 
 The URDFs in models/urdf/ are the source for the Drake plant; these constants are the same
-numbers for the pure-numpy code (fast world, perception, control). tests/test_platform.py checks
-that the two agree, so a change to a URDF that is not mirrored here fails the tests.
+numbers for the pure-numpy code (fast world, perception, control). tests/test_robot.py and
+tests/systems/test_planar_lidar.py check that the two agree, so a change to a URDF that is not
+mirrored here fails the tests.
 
 Frames: {R} is the Ridgeback base frame (x forward, y left, z up, origin at the footprint centre
 on the floor); {L} is a lidar frame (x along the scanner's centre beam).

@@ -49,7 +49,7 @@ PATIENT_HIP_JOINTS = ("patient_left_hip", "patient_right_hip")
 class ActuationConfig:
     """Gains of the implicit PD actuators (SI units: N s/m, N m s/rad, N m/rad)."""
 
-    # Base velocity tracking: mass / d gives the time constant, ~0.05 s for the 160 kg robot.
+    # Base velocity tracking: mass / d gives the time constant, ~0.05 s for the 152 kg robot.
     base_translation_damping: float = 3000.0
     base_yaw_damping: float = 500.0
     # The patient walks by following a commanded velocity as stiffly as the robot does.

@@ -110,6 +110,8 @@ def test_lidar_frames(built):
     np.testing.assert_allclose(front.rotation().col(0), [1, 0, 0], atol=1e-12)
     x, y, _ = platform.REAR_LIDAR_XY_YAW
     np.testing.assert_allclose(rear.translation(), [x, y, platform.LIDAR_HEIGHT_M])
+    x, y, _ = platform.FRONT_LIDAR_XY_YAW
+    np.testing.assert_allclose(front.translation(), [x, y, platform.LIDAR_HEIGHT_M])  # the same scan plane
     assert rear.translation()[2] == pytest.approx(0.26)
     # Both sensors sit in the bumper slot, outside the chassis collision block.
     assert abs(rear.translation()[0]) > 0.35
@@ -204,4 +206,5 @@ def test_arm_mount_matches_platform(built):
     plant, _, robot, _, _, _, plant_context = built
     mount = frame_pose(plant, plant_context, robot.arm_mount_frame)
     np.testing.assert_allclose(mount.translation(), platform.ARM_MOUNT_XYZ, atol=1e-12)
-    np.testing.assert_allclose(mount.rotation().col(0), [math.cos(platform.ARM_MOUNT_YAW), 0, 0], atol=1e-12)
+    yaw = platform.ARM_MOUNT_YAW
+    np.testing.assert_allclose(mount.rotation().col(0), [math.cos(yaw), math.sin(yaw), 0], atol=1e-12)

@@ -2,7 +2,7 @@
 <!--
   A walking patient for conav-drake: a 75 kg, 1.76 m adult (anthropometric proportions after D. A. Winter,
   "Biomechanics and Motor Control of Human Movement", 4th ed., 2009, Table 4.1: hip height ~0.53 of stature,
-  each leg ~16 % of body mass). Planar motion (x, y prismatic + yaw revolute, so each can be actuated) and
+  Winter's whole leg is 0.161 of body mass, 12 kg; each leg here is 7.5 kg, 10 %, with the rest in the pelvis). Planar motion (x, y prismatic + yaw revolute, so each can be actuated) and
   two legs on revolute hip-pitch joints that follow a walking gait; the rear lidar's scan plane (0.26 m)
   cuts each leg at calf height as a 0.06 m radius circle. The hands hold the robot's handle: the
   `patient_hands` frame sits 0.35 m ahead of the pelvis at 0.90 m (elbows bent); the arms are visual only,
