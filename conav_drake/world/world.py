@@ -408,7 +408,8 @@ class CoNavWorld:
                 path_length_m=self.path_length.copy(),
                 min_human_distance_m=self.min_human_distance.copy(),
                 intimate_share=self.intimate_steps / np.maximum(steps, 1.0),
-                mean_jerk_mps3=self.jerk_sum / np.maximum(steps - 1.0, 1.0),
+                # A one-step episode has no jerk term: undefined (as the Drake engine's record), not 0.
+                mean_jerk_mps3=np.where(steps >= 2, self.jerk_sum / np.maximum(steps - 1.0, 1.0), np.nan),
                 contact_lost=self.contact_lost.astype(float),
                 final_obs={key: value.copy() for key, value in obs.items()},
                 _final_obs=ended.copy(),

@@ -602,3 +602,20 @@ def test_a_contact_loss_counts_only_where_the_outcome_says_so():
     world = CoNavWorld(scenario, 16, seed=0)
     records = run_episodes(world, make_policy("straight", world), 96)
     assert np.array_equal(records["contact_lost"] > 0, records["outcome"] == CONTACT_LOSS)
+
+
+def test_a_one_step_episode_has_no_mean_jerk():
+    """Eq. 7's patient loses contact at once in most episodes: no jerk term, NaN (not 0, which
+    would pull the mean down), as the Drake engine records it."""
+    world = CoNavWorld(scenario_config("circle_crossing", humans=2, patient_model="paper"), 16, seed=3)
+    world.reset(seed=3)
+    steps, jerks = [], []
+    for _ in range(6):
+        _, _, terminated, truncated, info = world.step(np.tile([[0.8, 0.0]], (16, 1)))
+        ended = terminated | truncated
+        steps += list(info["steps"][ended])
+        jerks += list(info["mean_jerk_mps3"][ended])
+    steps, jerks = np.array(steps), np.array(jerks)
+    assert (steps == 1).any() and (steps >= 3).any()
+    assert np.isnan(jerks[steps == 1]).all()
+    assert np.isfinite(jerks[steps >= 2]).all()
