@@ -42,10 +42,10 @@ def humans(text: str) -> int:
     return _whole_number(text, MAX_HUMANS)
 
 
-def _creatable(path: Path, text: str) -> None:
-    """Raises argparse's error unless the folders up to `path` exist or can be made: the nearest
-    existing one must be a writable directory (else the write fails after all the work is done)."""
-    ancestor = path.absolute().parent
+def _creatable(folder: Path, text: str) -> None:
+    """Raises argparse's error unless `folder` exists or can be made: its nearest existing
+    ancestor must be a writable directory (else the write fails after all the work is done)."""
+    ancestor = folder.absolute()
     while not os.path.lexists(ancestor):
         ancestor = ancestor.parent
     if ancestor.is_symlink() and not ancestor.exists():
@@ -66,7 +66,7 @@ def output_file(*suffixes: str):
             raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
         if suffixes and path.suffix.lower() not in suffixes:
             raise argparse.ArgumentTypeError(f"must end in one of {list(suffixes)}, got {text!r}")
-        _creatable(path, text)
+        _creatable(path.parent, text)
         return path
 
     return check
@@ -82,5 +82,5 @@ def output_dir(text: str):
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text} is a file, not a directory")
-    _creatable(path / "file", text)
+    _creatable(path, text)
     return path

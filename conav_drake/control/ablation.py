@@ -44,7 +44,7 @@ from conav_drake.control.safety_filter import SafetyFilterConfig
 from conav_drake.control.safety_stop import SafetyStopConfig, stop_before_contact_loss
 from conav_drake.control.world_adapter import EKF_POSITION_AGE_S, EKF_TICK_GAIN
 from conav_drake.policy.shipped import SHIPPED_MODELS, shipped_checkpoint
-from conav_drake.world.config import RewardConfig
+from conav_drake.world.config import MAX_HUMANS, RewardConfig
 
 SCRIPTED = ("straight", "orca", "guide", "patient_follow")
 LEARNED = SHIPPED_MODELS
@@ -111,7 +111,7 @@ class AblationConfig:
         if "off" in self.filter_variants:
             raise ConfigError("filter_variants: 'off' is reserved for the unfiltered arm")
         for i, count in enumerate(self.humans):
-            check_range(f"humans[{i}]", count, 0, 500)
+            check_range(f"humans[{i}]", count, 0, MAX_HUMANS)
         check_range("episodes", self.episodes, 1, 10**7)
         for name, count in self.episodes_per_policy.items():
             if name not in POLICIES:
