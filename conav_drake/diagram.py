@@ -166,9 +166,9 @@ class CoNavDiagramConfig:
                 raise ConfigError(f"{name}: must be true or false, got {getattr(self, name)!r}")
         if self.crowd_reacts is not None and not isinstance(self.crowd_reacts, bool):
             raise ConfigError(f"crowd_reacts: must be true, false or null, got {self.crowd_reacts!r}")
-        if self.humans is not None and (not isinstance(self.humans, numbers.Integral) or isinstance(self.humans, bool)):
-            raise ConfigError(f"humans: must be a whole number or null, got {self.humans!r}")
         if self.humans is not None:
+            if not isinstance(self.humans, numbers.Integral) or isinstance(self.humans, bool):
+                raise ConfigError(f"humans: must be a whole number or null, got {self.humans!r}")
             self.humans = int(self.humans)  # a numpy integer too, as scenario_config takes it
         for name in ("lidar_period_s", "front_lidar_period_s"):
             if not isinstance(getattr(self, name), (int, float)) or not getattr(self, name) > 0:
@@ -583,15 +583,26 @@ def initialize_context(built: CoNavDiagram, context) -> None:
     )
 
 
-def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None) -> dict:
-    """Builds and simulates one episode; returns its metrics and logged trajectories."""
+def run_episode(config: CoNavDiagramConfig, meshcat: Meshcat | None = None, on_step=None) -> dict:
+    """Builds and simulates one episode; returns its metrics and logged trajectories.
+
+    `on_step(built, root_context)`, when given, runs at every simulator step before the episode
+    monitor decides whether to stop (instrumentation: scripts/patient_robot_contact.py)."""
     built = make_conav_diagram(config, meshcat)
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(config.simulator, simulator)
     context = simulator.get_mutable_context()
     initialize_context(built, context)
     monitor = built.systems["episode_monitor"]
-    simulator.set_monitor(monitor.simulator_monitor())
+    episode_monitor = monitor.simulator_monitor()
+    if on_step is None:
+        simulator.set_monitor(episode_monitor)
+    else:
+        def stepped(root_context):
+            on_step(built, root_context)
+            return episode_monitor(root_context)
+
+        simulator.set_monitor(stepped)
     if built.visualizer is not None:
         built.visualizer.StartRecording()
     simulator.Initialize()

@@ -21,45 +21,29 @@ from conav_drake.commands import humans, seed
 
 
 def contact_counts(config) -> dict:
-    """{"steps", "touching", "max_force_n", "outcome"} of one diagram episode: its plant steps, those
-    with a patient-robot contact, the largest contact force (N) and the outcome."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    """{"steps", "touching", "max_force_n", "outcome", "simulated_time_s"} of one diagram episode:
+    its plant steps, those with a patient-robot contact, the largest contact force (N), the
+    outcome and the simulated time."""
+    from conav_drake.diagram import run_episode
 
-    from conav_drake.diagram import initialize_context, make_conav_diagram
+    seen, touched, largest = set(), set(), [0.0]  # the plant's 10 ms steps (the monitor also runs at every stage's event)
 
-    built = make_conav_diagram(config, log=False)
-    plant = built.plant
-    simulator = Simulator(built.diagram)
-    ApplySimulatorConfig(config.simulator, simulator)
-    context = simulator.get_mutable_context()
-    initialize_context(built, context)
-    episode_monitor = built.systems["episode_monitor"].simulator_monitor()
-    counts = {"steps": 0, "touching": 0, "max_force_n": 0.0}
-    seen, touched = set(), set()  # the plant's 10 ms steps (the monitor also runs at every stage's event)
-
-    def monitor(root):
-        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root))
-        forces = [0.0]
+    def on_step(built, root_context):
+        plant = built.plant
+        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root_context))
+        step = int(root_context.get_time() / config.plant.time_step + 1e-9)
+        seen.add(step)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             names = {plant.GetModelInstanceName(plant.get_body(index).model_instance())
                      for index in (info.bodyA_index(), info.bodyB_index())}
             if "patient" in names and names & {"panda", "ridgeback"}:
-                forces.append(float(np.linalg.norm(info.contact_force())))
-        step = int(root.get_time() / config.plant.time_step + 1e-9)
-        seen.add(step)
-        if len(forces) > 1:
-            touched.add(step)
-        counts["steps"], counts["touching"] = len(seen), len(touched)
-        counts["max_force_n"] = max(counts["max_force_n"], *forces)
-        return episode_monitor(root)
+                touched.add(step)
+                largest[0] = max(largest[0], float(np.linalg.norm(info.contact_force())))
 
-    simulator.set_monitor(monitor)
-    simulator.Initialize()
-    simulator.AdvanceTo((built.world.config.max_steps + 1) * built.world.config.dt_s)
-    episode = built.systems["episode_monitor"]
-    counts["outcome"] = episode.metrics(episode.GetMyContextFromRoot(context))["outcome"]
-    return counts
+    metrics = run_episode(config, on_step=on_step)["metrics"]
+    return {"steps": len(seen), "touching": len(touched), "max_force_n": largest[0], "outcome": metrics["outcome"],
+            "simulated_time_s": metrics["simulated_time_s"]}
 
 
 def main(argv: list[str] | None = None) -> int:

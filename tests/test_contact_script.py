@@ -1,4 +1,4 @@
-"""scripts/patient_robot_contact.py: a monitor beside the EpisodeMonitor's, which still ends the episode."""
+"""scripts/patient_robot_contact.py: run_episode's on_step beside the EpisodeMonitor, which still ends the episode."""
 
 import importlib.util
 from pathlib import Path
